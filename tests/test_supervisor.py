@@ -79,8 +79,9 @@ def test_re_enable_while_an_input_is_still_bad_fails_the_self_check() -> None:
 
 
 def test_self_check_waits_for_the_ramp_to_end() -> None:
-    # A safe stop standing with a 300 ms static ramp (configured), re-enable 20 ms later: the 50
-    # healthy cycles are over long before the ramp, STANDBY comes the cycle after it reached 0.
+    # A safe stop standing with a 300 ms static ramp (configured), re-enable 20 ms later: the
+    # self-check counts only cycles at zero command, so STANDBY comes 50 cycles after the ramp
+    # reached 0 (before issue 9's fix it came the cycle after: 1 cycle at zero).
     def inject(n: int, frames: list[sf.Frame]) -> list[sf.Frame]:
         frames = sf.silence(sf.INS, 2100, 20)(n, frames)
         return [*frames, sf.re_enable_frame(3)] if n == 2130 else frames
@@ -92,7 +93,7 @@ def test_self_check_waits_for_the_ramp_to_end() -> None:
     assert c[stop - 1] != 0.0 and c[stop + 298] > 0.0 if c[stop - 1] > 0 else True
     zero = stop + int(np.nonzero(c[stop:] == 0.0)[0][0])
     assert zero == stop + 299
-    assert rec.first("state", "STANDBY", stop) == zero + 1
+    assert rec.first("state", "STANDBY", stop) == zero + SELF_CHECK
 
 
 def test_estop_during_the_self_check_aborts_it() -> None:
@@ -187,3 +188,41 @@ def test_estop_during_the_300_ms_ramp_finishes_it_within_50_ms() -> None:
     assert c[STOP + 99] > 30.0
     zero = STOP + 100 + int(np.nonzero(c[STOP + 100 :] == 0.0)[0][0])
     assert zero == STOP + 100 + 49
+
+
+def test_a_drive_fault_stops_the_node_whatever_drive_frame_follows_it() -> None:
+    # Issue 9, defect 1: encoder, insole, DriveFeedback FAULT (counter c) and DriveFeedback
+    # ENABLED (counter c + 1) in one cycle. Today's fix: every accepted frame's event acts.
+    at = K
+
+    def inject(n: int, frames: list[sf.Frame]) -> list[sf.Frame]:
+        if n != at:
+            return frames
+        enc, ins, drv = frames
+        fault = (sf.DRV, sf.drive_fault_frame(drv[1], n))
+        enabled = (sf.DRV, sf.drive_frame(0.0, n + 1, state=1))
+        return [enc, ins, fault, enabled]
+
+    rec = sf.Rig().run(None, inject)
+    assert rec.verdicts[at] == [0, 0, 0, 0]
+    assert rec.state[at - 1] == "ASSIST"
+    assert rec.state[at] == "SAFE_STOP" and rec.fault[at] == "DRIVE_FAULT"
+    assert set(rec.state[at:]) == {"SAFE_STOP"}
+
+
+def test_the_self_check_needs_50_consecutive_cycles_at_zero_command() -> None:
+    # Issue 9, defect 2: insole silent from cycle 1700 for 10 cycles, SAFE_STOP at 1709 from
+    # -7.4 N m, re-enable at 1712 while the 50 ms ramp still runs. The check counts only cycles
+    # whose previous command is zero: STANDBY exactly 50 cycles after the first zero command.
+    def inject(n: int, frames: list[sf.Frame]) -> list[sf.Frame]:
+        frames = sf.silence(sf.INS, 1700, 10)(n, frames)
+        return [*frames, sf.re_enable_frame(3)] if n == 1712 else frames
+
+    rec = sf.Rig().run(None, inject)
+    assert rec.first("state", "SAFE_STOP") == 1709
+    assert rec.command_nm[1712] != 0.0
+    zero = next(n for n in range(1712, 2000) if rec.command_nm[n] == 0.0)
+    assert zero > 1712 + 4, "the ramp outlasts the re-enable"
+    assert rec.first("state", "STANDBY", 1712) == zero + SELF_CHECK
+    assert set(rec.state[1709 : zero + SELF_CHECK]) == {"SAFE_STOP"}
+    assert set(rec.command_nm[zero : zero + SELF_CHECK]) == {0.0}

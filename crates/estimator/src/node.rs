@@ -191,16 +191,29 @@ pub struct CycleOutput {
     pub rejected_total: u64,
 }
 
+/// What the frames of one cycle carried. Every event an accepted frame carries acts whatever
+/// frames follow it in the cycle: fault flags, a drive FAULT, an e-stop and a sensor fault are
+/// sticky for the cycle (an OR over its frames), a limit request lowers the limit at once (a
+/// minimum), and the cause of an invalid input is the worst over its frames. Values (angles,
+/// forces, motor torque) come from the newest accepted frame, which the E2E sequence check makes
+/// the one with the highest counter, whatever the arrival order.
 #[derive(Debug, Clone, Copy, PartialEq)]
 struct Pending {
     encoder: Option<JointEncoder>,
-    /// Verdict of the last encoder frame of the cycle (None: no frame).
-    encoder_last: Option<Verdict>,
+    /// Worst verdict over the cycle's encoder frames (None: no frame).
+    encoder_worst: Option<Verdict>,
+    /// No accepted encoder frame of the cycle flagged the ankle (knee) sensor.
     encoder_sensor_ok: (bool, bool),
+    /// An encoder frame of the cycle reported both sensors faulty.
+    encoder_fault: bool,
     insole: Option<Insole>,
-    insole_last: Option<Verdict>,
+    insole_worst: Option<Verdict>,
+    /// An insole frame of the cycle reported a sensor fault.
+    insole_fault: bool,
     drive: Option<DriveFeedback>,
-    drive_last: Option<Verdict>,
+    drive_worst: Option<Verdict>,
+    /// An accepted DriveFeedback frame of the cycle reported FAULT.
+    drive_fault: bool,
     estop: bool,
     re_enable: Option<u8>,
 }
@@ -208,15 +221,37 @@ struct Pending {
 impl Pending {
     const EMPTY: Self = Self {
         encoder: None,
-        encoder_last: None,
-        encoder_sensor_ok: (false, false),
+        encoder_worst: None,
+        encoder_sensor_ok: (true, true),
+        encoder_fault: false,
         insole: None,
-        insole_last: None,
+        insole_worst: None,
+        insole_fault: false,
         drive: None,
-        drive_last: None,
+        drive_worst: None,
+        drive_fault: false,
         estop: false,
         re_enable: None,
     };
+}
+
+/// Rank of a verdict for the cause of an invalid input: an implausible frame outranks any other
+/// rejection, which outranks a late frame (a timeout), which outranks an accepted one.
+fn cause_rank(v: Verdict) -> u8 {
+    match v {
+        Verdict::Accepted => 0,
+        Verdict::Late => 1,
+        Verdict::Implausible => 3,
+        _ => 2,
+    }
+}
+
+/// The worse of two verdicts (see [`cause_rank`]); the first one on a tie.
+fn worse(a: Option<Verdict>, b: Verdict) -> Option<Verdict> {
+    match a {
+        Some(x) if cause_rank(x) >= cause_rank(b) => Some(x),
+        _ => Some(b),
+    }
 }
 
 /// Age of a periodic sender's frames in cycles, from its alive counter.
@@ -286,8 +321,8 @@ impl CounterClock {
 }
 
 /// The cause an input was invalid this cycle, or `None` when it was valid: no frame is a
-/// timeout; the last frame's verdict says implausible or otherwise invalid (an accepted frame
-/// of an input that is nevertheless invalid reports a sensor fault).
+/// timeout; the worst verdict of the cycle's frames says implausible or otherwise invalid (an
+/// accepted frame of an input that is nevertheless invalid reports a sensor fault).
 fn input_cause(valid: bool, last: Option<Verdict>) -> Option<InputCause> {
     if valid {
         return None;
@@ -451,12 +486,12 @@ impl Node {
         match u16::try_from(f.id) {
             Ok(JOINT_ENCODER_ID) => {
                 let v = self.classify_encoder(cycle, f, p);
-                p.encoder_last = Some(v);
+                p.encoder_worst = worse(p.encoder_worst, v);
                 v
             }
             Ok(INSOLE_ID) => {
                 let v = self.classify_insole(cycle, f, p);
-                p.insole_last = Some(v);
+                p.insole_worst = worse(p.insole_worst, v);
                 v
             }
             Ok(DRIVE_FEEDBACK_ID) => {
@@ -468,12 +503,13 @@ impl Node {
                         {
                             Verdict::Late
                         } else {
+                            p.drive_fault |= d.state == DriveState::Fault;
                             p.drive = Some(d);
                             Verdict::Accepted
                         }
                     }
                 };
-                p.drive_last = Some(v);
+                p.drive_worst = worse(p.drive_worst, v);
                 v
             }
             Ok(ESTOP_ID) => match Self::check::<EStop>(&mut self.rx_estop, f) {
@@ -518,6 +554,7 @@ impl Node {
             }
         };
         if e.ankle_fault && e.knee_fault {
+            p.encoder_fault = true;
             return Verdict::SensorFault;
         }
         // Angle change against the largest plausible joint speed, from the last valid reading
@@ -531,7 +568,8 @@ impl Node {
                 return Verdict::Implausible;
             }
         }
-        p.encoder_sensor_ok = (!e.ankle_fault, !e.knee_fault);
+        p.encoder_sensor_ok.0 &= !e.ankle_fault;
+        p.encoder_sensor_ok.1 &= !e.knee_fault;
         p.encoder = Some(e);
         Verdict::Accepted
     }
@@ -548,6 +586,7 @@ impl Node {
             }
         };
         if s.fault {
+            p.insole_fault = true;
             return Verdict::SensorFault;
         }
         // Total normal force against the body weight (the ground can only push, and no
@@ -597,9 +636,10 @@ impl Node {
         // The sample of this cycle.
         let dt_us = libm::round(self.cfg.estimator.dt * 1e6) as u64;
         let (ankle_ok, knee_ok) = match p.encoder {
-            Some(_) => p.encoder_sensor_ok,
-            None => (false, false),
+            Some(_) if !p.encoder_fault => p.encoder_sensor_ok,
+            _ => (false, false),
         };
+        let insole_ok = p.insole.is_some() && !p.insole_fault;
         let enc = p.encoder.unwrap_or(JointEncoder {
             ankle_fault: true,
             knee_fault: true,
@@ -626,7 +666,7 @@ impl Node {
             valid: InputValidity {
                 ankle: ankle_ok,
                 knee: knee_ok,
-                insole: p.insole.is_some(),
+                insole: insole_ok,
             },
         };
         if ankle_ok && knee_ok {
@@ -682,20 +722,14 @@ impl Node {
         if let Some(d) = p.drive {
             self.motor_nm = d.motor_torque_nm;
         }
-        let drive_fault = matches!(
-            p.drive,
-            Some(DriveFeedback {
-                state: DriveState::Fault,
-                ..
-            })
-        );
+        let drive_fault = p.drive_fault;
 
         let h = &mut self.health;
         h.encoder
-            .record(input_cause(ankle_ok && knee_ok, p.encoder_last));
-        h.insole
-            .record(input_cause(p.insole.is_some(), p.insole_last));
-        h.drive.record(input_cause(p.drive.is_some(), p.drive_last));
+            .record(input_cause(ankle_ok && knee_ok, p.encoder_worst));
+        h.insole.record(input_cause(insole_ok, p.insole_worst));
+        h.drive
+            .record(input_cause(p.drive.is_some(), p.drive_worst));
         h.drive_fault = drive_fault;
         h.estop = p.estop;
         h.re_enable = p.re_enable.is_some();

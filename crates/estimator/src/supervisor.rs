@@ -27,8 +27,10 @@
 //! always for an e-stop; never faster than the rate limit. It reports ZERO_TORQUE with the fault
 //! code and is latched: only an accepted re-enable frame starts a self-check, which restarts the
 //! filters and then needs `self_check_cycles` consecutive cycles with every input valid, a
-//! healthy observer and the command at zero; then the node goes to STANDBY, waits
-//! `startup_cycles` and assists again, ramping the gain in.
+//! healthy observer and the command at zero (a cycle with a non-zero command restarts the count;
+//! an unhealthy one fails the check); then the node goes to STANDBY, waits `startup_cycles` and
+//! assists again, ramping the gain in. A re-enable in a cycle that carries an immediate fault
+//! starts nothing.
 
 use crate::wire::{EstimatorState, FaultCode};
 
@@ -336,8 +338,26 @@ impl Supervisor {
             && (!self.cfg.require_drive_feedback || h.drive.bad_cycles == 0)
     }
 
+    /// The immediate fault of this cycle, if any, in the documented order of precedence
+    /// (e-stop, drive fault, non-finite observer, divergence, overruns).
+    fn immediate_fault(&self, h: &CycleHealth) -> Option<FaultCode> {
+        if h.estop {
+            Some(FaultCode::Estop)
+        } else if h.drive_fault {
+            Some(FaultCode::DriveFault)
+        } else if h.started && !h.observer_finite {
+            Some(FaultCode::NonFinite)
+        } else if h.started && h.divergence {
+            Some(FaultCode::Divergence)
+        } else if self.overrun_mask.count_ones() >= u32::from(self.cfg.overrun_cycles) {
+            Some(FaultCode::Overrun)
+        } else {
+            None
+        }
+    }
+
     /// Advances one cycle. `command_nm` is the last command sent (for the safe-stop ramp and
-    /// the self-check, which passes only once the command is at zero).
+    /// the self-check, which counts only cycles with the command at zero).
     pub fn update(&mut self, h: &CycleHealth, command_nm: f64) -> SupervisorAction {
         self.overrun_mask = (self.overrun_mask << 1) | u64::from(h.overrun);
         if self.all_valid(h) {
@@ -347,16 +367,9 @@ impl Supervisor {
         }
         // Immediate faults, any state.
         let overruns = self.overrun_mask.count_ones();
-        if h.estop {
-            self.safe_stop(FaultCode::Estop, command_nm, true);
-        } else if h.drive_fault {
-            self.safe_stop(FaultCode::DriveFault, command_nm, false);
-        } else if h.started && !h.observer_finite {
-            self.safe_stop(FaultCode::NonFinite, command_nm, false);
-        } else if h.started && h.divergence {
-            self.safe_stop(FaultCode::Divergence, command_nm, false);
-        } else if overruns >= u32::from(self.cfg.overrun_cycles) {
-            self.safe_stop(FaultCode::Overrun, command_nm, false);
+        let immediate = self.immediate_fault(h);
+        if let Some(f) = immediate {
+            self.safe_stop(f, command_nm, f == FaultCode::Estop);
         } else if let Some(f) = self.input_fault(h) {
             if h.started || self.state != EstimatorState::Init {
                 self.safe_stop(f, command_nm, false);
@@ -367,8 +380,10 @@ impl Supervisor {
         let mut action = SupervisorAction::None;
         match self.state {
             EstimatorState::SafeStop => {
-                if h.re_enable && !h.estop && self.self_check.is_none() {
-                    // The self-check judges fresh filters: they restart from this cycle on.
+                if h.re_enable && immediate.is_none() && self.self_check.is_none() {
+                    // The self-check judges fresh filters: they restart from this cycle on. A
+                    // re-enable in a cycle that carries an immediate fault (e-stop, drive fault,
+                    // ...) starts nothing, whatever the order of the frames: the fault acts.
                     self.self_check = Some(0);
                     action = SupervisorAction::RestartFilters;
                 } else if let Some(n) = self.self_check {
@@ -380,8 +395,10 @@ impl Supervisor {
                     if !healthy {
                         self.self_check = None;
                         self.fault = FaultCode::SelfCheckFailed;
-                    } else if n.saturating_add(1) >= self.cfg.self_check_cycles && command_nm == 0.0
-                    {
+                    } else if command_nm != 0.0 {
+                        // Only consecutive cycles at zero command count: the ramp still runs.
+                        self.self_check = Some(0);
+                    } else if n.saturating_add(1) >= self.cfg.self_check_cycles {
                         self.self_check = None;
                         self.state = EstimatorState::Standby;
                         self.fault = FaultCode::None;

@@ -3,7 +3,7 @@
 
 use orthosis_estimator::supervisor::{
     CycleHealth, InputCause, InputHealth, Shaper, ShapingConfig, Supervisor, SupervisorAction,
-    SupervisorConfig,
+    SupervisorConfig, OVERRUN_WINDOW_CYCLES,
 };
 use orthosis_estimator::wire::{EstimatorState, FaultCode};
 use proptest::prelude::*;
@@ -242,6 +242,7 @@ fn re_enable_restarts_the_filters_and_passes_after_the_self_check() {
 
 #[test]
 fn self_check_needs_the_command_at_zero() {
+    let cfg = SupervisorConfig::default();
     let mut s = stopped();
     let mut h = healthy();
     h.re_enable = true;
@@ -250,8 +251,156 @@ fn self_check_needs_the_command_at_zero() {
     for _ in 0..500 {
         assert_eq!(s.update(&h, 5.0), SupervisorAction::None);
     }
-    assert_eq!(s.state(), EstimatorState::SafeStop);
+    assert!(
+        s.self_check_running(),
+        "a ramping command holds the check, it does not fail it"
+    );
+    // 49 cycles at zero are not enough, the 50th is.
+    for n in 1..cfg.self_check_cycles {
+        assert_eq!(s.update(&h, 0.0), SupervisorAction::None, "zero cycle {n}");
+        assert_eq!(s.state(), EstimatorState::SafeStop);
+    }
     assert_eq!(s.update(&h, 0.0), SupervisorAction::Enabled);
+    assert_eq!(s.state(), EstimatorState::Standby);
+}
+
+#[test]
+fn self_check_counts_only_consecutive_cycles_at_zero() {
+    // The defect of issue 9: the check counted healthy cycles from the re-enable and needed zero
+    // only on the last one (4 cycles at zero were enough).
+    let cfg = SupervisorConfig::default();
+    let mut s = stopped();
+    let mut h = healthy();
+    h.re_enable = true;
+    s.update(&h, 7.0);
+    h.re_enable = false;
+    for _ in 0..46 {
+        s.update(&h, 0.5);
+    }
+    for _ in 0..4 {
+        assert_eq!(s.update(&h, 0.0), SupervisorAction::None);
+    }
+    assert_eq!(s.state(), EstimatorState::SafeStop);
+    // A non-zero cycle in the middle restarts the count.
+    for _ in 0..30 {
+        s.update(&h, 0.0);
+    }
+    s.update(&h, 1e-3);
+    for n in 1..cfg.self_check_cycles {
+        assert_eq!(s.update(&h, 0.0), SupervisorAction::None, "zero cycle {n}");
+    }
+    assert_eq!(s.update(&h, 0.0), SupervisorAction::Enabled);
+}
+
+#[test]
+fn a_re_enable_with_an_immediate_fault_in_its_cycle_starts_nothing() {
+    type Set = fn(&mut CycleHealth);
+    let cases: [Set; 4] = [
+        |h| h.drive_fault = true,
+        |h| h.estop = true,
+        |h| h.divergence = true,
+        |h| h.observer_finite = false,
+    ];
+    for set in cases {
+        let mut s = stopped();
+        let mut h = healthy();
+        h.re_enable = true;
+        set(&mut h);
+        assert_eq!(s.update(&h, 0.0), SupervisorAction::None);
+        assert!(!s.self_check_running());
+        for _ in 0..100 {
+            s.update(&healthy(), 0.0);
+        }
+        assert_eq!(s.state(), EstimatorState::SafeStop);
+    }
+}
+
+/// Every wait the docs state ("N consecutive cycles with X") at N - 1 (not enough) and N.
+#[test]
+fn every_stated_wait_at_n_minus_1_and_n() {
+    let cfg = SupervisorConfig::default();
+    // degrade_after and safe_stop_after: consecutive invalid cycles of one input.
+    for input in 0..3 {
+        let mut s = assisting();
+        let mut h = healthy();
+        for n in 1..=cfg.safe_stop_after {
+            match input {
+                0 => h.encoder.record(Some(InputCause::Missing)),
+                1 => h.insole.record(Some(InputCause::Missing)),
+                _ => h.drive.record(Some(InputCause::Missing)),
+            }
+            s.update(&h, 50.0);
+            let want = if n < cfg.degrade_after {
+                EstimatorState::Assist
+            } else if n < cfg.safe_stop_after {
+                EstimatorState::Degraded
+            } else {
+                EstimatorState::SafeStop
+            };
+            assert_eq!(s.state(), want, "input {input} invalid cycle {n}");
+        }
+        // not consecutive: 9 invalid, 1 valid, 9 invalid never stops
+        let mut s = assisting();
+        let mut h = healthy();
+        for n in 0..100u16 {
+            let bad = n % 10 != 9;
+            let cause = if bad { Some(InputCause::Missing) } else { None };
+            match input {
+                0 => h.encoder.record(cause),
+                1 => h.insole.record(cause),
+                _ => h.drive.record(cause),
+            }
+            s.update(&h, 50.0);
+            assert_ne!(s.state(), EstimatorState::SafeStop, "cycle {n}");
+        }
+    }
+    // recover_after: consecutive all-valid cycles in DEGRADED (one bad cycle restarts it).
+    let mut s = assisting();
+    let mut h = healthy();
+    for _ in 0..cfg.degrade_after {
+        h.insole.record(Some(InputCause::Missing));
+        s.update(&h, 0.0);
+    }
+    assert_eq!(s.state(), EstimatorState::Degraded);
+    h.insole.record(None);
+    for _ in 1..cfg.recover_after {
+        s.update(&h, 0.0);
+    }
+    h.insole.record(Some(InputCause::Missing));
+    s.update(&h, 0.0);
+    h.insole.record(None);
+    for n in 1..cfg.recover_after {
+        s.update(&h, 0.0);
+        assert_eq!(s.state(), EstimatorState::Degraded, "good cycle {n}");
+    }
+    s.update(&h, 0.0);
+    assert_eq!(s.state(), EstimatorState::Assist);
+    // overrun_cycles within the window: N - 1 never stops, N does.
+    let mut s = assisting();
+    let mut h = healthy();
+    for n in 0..OVERRUN_WINDOW_CYCLES {
+        h.overrun = n < u32::from(cfg.overrun_cycles) - 1;
+        s.update(&h, 0.0);
+    }
+    assert_eq!(s.state(), EstimatorState::Assist);
+    h.overrun = true;
+    s.update(&h, 0.0);
+    assert_eq!(
+        s.state(),
+        EstimatorState::Assist,
+        "the first overruns left the window"
+    );
+    let mut s = assisting();
+    for n in 0..u32::from(cfg.overrun_cycles) {
+        h.overrun = true;
+        s.update(&h, 0.0);
+        let want = if n + 1 < u32::from(cfg.overrun_cycles) {
+            EstimatorState::Assist
+        } else {
+            EstimatorState::SafeStop
+        };
+        assert_eq!(s.state(), want, "overrun {}", n + 1);
+    }
 }
 
 #[test]
