@@ -801,8 +801,8 @@ def render(f: dict[str, Any]) -> str:
             "latched safe stop; re-enable frame with key 0x414E4552 (wrong key: RANGE) and its "
             "own E2E protection",
             f"filters restart; self-check {th['self_check_cycles']} consecutive healthy cycles "
-            f"at zero command (after the ramp); STANDBY {th['startup_cycles']} cycles; gain ramps in over "
-            f"{th['degraded_ramp_s'] * 1e3:.0f} ms",
+            f"at zero command (after the ramp); STANDBY {th['startup_cycles']} cycles; gain "
+            f"ramps in over {th['degraded_ramp_s'] * 1e3:.0f} ms",
             f"STANDBY {_ms(f['re_enable']['standby_ms'])} and ASSIST "
             f"{_ms(f['re_enable']['assist_ms'])} after the re-enable frame; a failed "
             "self-check latches SELF_CHECK_FAILED",
