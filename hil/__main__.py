@@ -16,16 +16,16 @@ from __future__ import annotations
 
 import argparse
 import json
-import logging
 import math
 import sys
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any, TextIO
 
+from orthosis.cli.app import EXIT_USAGE, Command, CommandLine
 from orthosis.errors import OrthosisError
 
-EXIT_USAGE = 2
+__all__ = ["CLI", "EXIT_USAGE", "main", "print_tables"]
 
 #: Ratios of ``--assist-sweep``.
 SWEEP_RATIOS: tuple[float, ...] = (0.0, 0.25, 0.5, 1.0, 1.5, 2.0, 3.0, 5.0, 8.0)
@@ -41,23 +41,7 @@ Times with a unit: 1.2s, 30ms, 500us. Examples: --fault drop:0.05 --fault corrup
 --fault silence:insole@1.2s+30ms --fault delay=3ms:encoder:0.02 --fault drop:insole:0.01*5"""
 
 
-def _build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
-        prog="python -m hil",
-        description="CAN soft-HIL rig: the simulated sit-to-stand streams sensor frames over "
-        "python-can to the estimator node, which answers with knee-torque commands.",
-        formatter_class=argparse.RawDescriptionHelpFormatter,
-    )
-    parser.add_argument("-v", "--verbose", action="store_true", help="log progress to stderr")
-    sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
-
-    p = sub.add_parser(
-        "run",
-        help="run the rig once (or an assist sweep)",
-        description="Run the plant node and the estimator node over a virtual CAN bus.",
-        epilog=_FAULT_HELP,
-        formatter_class=argparse.RawDescriptionHelpFormatter,
-    )
+def _configure_run(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--scenario",
         default="cop-step",
@@ -147,17 +131,11 @@ def _build_parser() -> argparse.ArgumentParser:
         metavar="US",
         help="an incomplete cycle closes this long before its deadline (default 300)",
     )
-    p.set_defaults(_run=_run_rig)
 
-    r = sub.add_parser(
-        "replay",
-        help="replay a lockstep log through the node and compare the commands",
-        description="Replay a log written by `run --log` (needs its sidecar FILE.json).",
-    )
+
+def _configure_replay(r: argparse.ArgumentParser) -> None:
     r.add_argument("log", type=Path, metavar="FILE", help="the log (.blf, .asc or .log)")
     r.add_argument("--json", action="store_true", help="print the result as JSON")
-    r.set_defaults(_run=_run_replay)
-    return parser
 
 
 def _config(args: argparse.Namespace, **changes: Any) -> Any:
@@ -409,6 +387,31 @@ def _run_replay(args: argparse.Namespace) -> int:
     return 0 if res.identical else 1
 
 
+#: The rig's command line, on the same plumbing as ``orthosis`` (:mod:`orthosis.cli.app`).
+CLI = CommandLine(
+    "python -m hil",
+    "CAN soft-HIL rig: the simulated sit-to-stand streams sensor frames over python-can to the "
+    "estimator node, which answers with knee-torque commands.",
+    [
+        Command(
+            name="run",
+            help="run the rig once (or an assist sweep)",
+            description="Run the plant node and the estimator node over a virtual CAN bus.",
+            configure=_configure_run,
+            run=_run_rig,
+            epilog=_FAULT_HELP,
+        ),
+        Command(
+            name="replay",
+            help="replay a lockstep log through the node and compare the commands",
+            description="Replay a log written by `run --log` (needs its sidecar FILE.json).",
+            configure=_configure_replay,
+            run=_run_replay,
+        ),
+    ],
+)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the rig's command line.
 
@@ -422,16 +425,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     int
         0 on success, 1 for a replay that differs, 2 for an error in the user's input.
     """
-    args = _build_parser().parse_args(argv)
-    logging.basicConfig(
-        level=logging.INFO if args.verbose else logging.WARNING, format="%(name)s: %(message)s"
-    )
-    try:
-        status: int = args._run(args)
-    except (OrthosisError, OSError) as exc:
-        sys.stderr.write(f"python -m hil {args.command}: error: {exc}\n")
-        return EXIT_USAGE
-    return status
+    return CLI.main(argv)
 
 
 if __name__ == "__main__":

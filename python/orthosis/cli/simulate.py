@@ -1,0 +1,300 @@
+"""``orthosis simulate``: the paper's sit-to-stand experiments, or a Monte Carlo study.
+
+Runs the paper's experiments (``--scenario noise|mismatch|cop-step|initial-angles|all`` or a
+scenario file), prints the metrics table, writes one figure per scenario (PNG and SVG) and
+``OUT/metrics.json``; ``--json`` prints the same JSON to stdout. ``--monte-carlo N`` runs the
+robustness study instead (``OUT/monte-carlo.json`` and a box plot). Heavy imports (the simulator,
+matplotlib) happen inside :func:`run`, so ``orthosis --help`` stays quick.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any, TextIO
+
+from orthosis.cli.app import Command, UsageError
+
+log = logging.getLogger("orthosis.cli")
+
+
+def _seed(text: str) -> int:
+    """Parse a seed for numpy's generators: a whole number >= 0."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"--seed must be a whole number, got {text!r}") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"--seed must be >= 0, got {value}")
+    return value
+
+
+def configure(p: argparse.ArgumentParser) -> None:
+    """Add the ``simulate`` arguments to a parser.
+
+    Parameters
+    ----------
+    p : argparse.ArgumentParser
+        The subcommand's parser.
+    """
+    p.add_argument(
+        "--scenario",
+        default=None,
+        metavar="NAME|PATH|all",
+        help="noise, mismatch, cop-step, initial-angles, all (default), or a scenario TOML file; "
+        "with --monte-carlo the default is mismatch",
+    )
+    p.add_argument(
+        "--out",
+        type=Path,
+        default=Path("out"),
+        metavar="DIR",
+        help="output directory for figures and metrics.json (default: out)",
+    )
+    p.add_argument(
+        "--json", action="store_true", help="print the metrics JSON to stdout instead of the table"
+    )
+    p.add_argument(
+        "--set",
+        dest="overrides",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override a scenario value, e.g. svf.cutoff_hz=20 or "
+        "sensors.insole_rate_hz=100 (repeatable; the value is TOML)",
+    )
+    p.add_argument(
+        "--seed",
+        type=_seed,
+        default=None,
+        help="seed of the sensor noise (and of the Monte Carlo draws)",
+    )
+    p.add_argument(
+        "--seat-calibration",
+        action="store_true",
+        help="the estimators measure the seated pose at start-up "
+        "(= --set estimator.seat_calibration=true)",
+    )
+    p.add_argument(
+        "--monte-carlo",
+        type=int,
+        default=None,
+        metavar="N",
+        help="robustness study: N estimator models with Table 1's masses, inertias and "
+        "lengths off by up to +-20 %% (uniform), against one plant",
+    )
+    p.add_argument("--no-figures", action="store_true", help="skip the figures")
+    p.add_argument(
+        "--record",
+        action="store_true",
+        help="also write each scenario's sensor readings as OUT/NAME-sensors.csv "
+        "(the input format of `orthosis estimate`)",
+    )
+    p.add_argument(
+        "--check-claims",
+        action="store_true",
+        help="exit with status 1 if any of the paper's claims does not hold in this run",
+    )
+    p.add_argument(
+        "--print-config",
+        action="store_true",
+        help="print each resolved scenario as TOML (a starting point for your own file) and exit",
+    )
+
+
+def _table(doc: dict[str, Any], stream: TextIO) -> None:
+    from orthosis.metrics import METRIC_NAMES
+
+    head = f"{'scenario':<16}{'est.':<6}" + "".join(f"{m:>18}" for m in METRIC_NAMES)
+    stream.write(head + "\n" + "-" * len(head) + "\n")
+    for name, entry in doc["scenarios"].items():
+        stream.write(f"{name:<16}reference peak {entry['reference_peak_nm']:.2f} N m\n")
+        for est, metrics in entry["estimators"].items():
+            cells = "".join(f"{metrics[m]:>18.4f}" for m in METRIC_NAMES)
+            stream.write(f"{'':<16}{est:<6}{cells}\n")
+
+
+def _claims_table(claims: list[dict[str, Any]], stream: TextIO) -> None:
+    if not claims:
+        return
+    held = sum(c["holds"] for c in claims)
+    stream.write(f"\npaper claims (issue 3 thresholds): {held} of {len(claims)} hold\n")
+    for c in claims:
+        mark = "ok  " if c["holds"] else "FAIL"
+        stream.write(
+            f"  {mark}  {c['scenario']:<16}{c['claim']:<52}{c['value']:>10.3f} {c['unit']}\n"
+        )
+
+
+def _monte_carlo_table(doc: dict[str, Any], stream: TextIO) -> None:
+    from orthosis.metrics import METRIC_NAMES
+
+    mc = doc["monte_carlo"]
+    stream.write(
+        f"Monte Carlo: scenario {mc['scenario']}, {mc['draws']} draws, seed {mc['seed']}, "
+        f"reference peak {mc['reference_peak_nm']:.2f} N m; p5 / p50 / p95\n"
+    )
+    head = f"{'est.':<6}{'metric':<18}{'p5':>12}{'p50':>12}{'p95':>12}"
+    stream.write(head + "\n" + "-" * len(head) + "\n")
+    for est, per in mc["estimators"].items():
+        for i, m in enumerate(METRIC_NAMES):
+            p = per[m]
+            label = est if i == 0 else ""
+            stream.write(f"{label:<6}{m:<18}{p['p5']:>12.4f}{p['p50']:>12.4f}{p['p95']:>12.4f}\n")
+
+
+class _ProgressBar:
+    """A text progress bar on stderr (redrawn in place on a terminal, every 10 % otherwise)."""
+
+    def __init__(self, label: str, stream: TextIO) -> None:
+        self.label = label
+        self.stream = stream
+        self.tty = stream.isatty()
+        self.last_decile = -1
+
+    def __call__(self, done: int, total: int) -> None:
+        width = 30
+        filled = width * done // total
+        bar = "#" * filled + "-" * (width - filled)
+        line = f"{self.label} [{bar}] {done}/{total}"
+        if self.tty:
+            self.stream.write("\r" + line + ("\n" if done == total else ""))
+            self.stream.flush()
+        else:
+            decile = 10 * done // total
+            if decile != self.last_decile:
+                self.last_decile = decile
+                self.stream.write(line + "\n")
+                self.stream.flush()
+
+
+def _parse_overrides(args: argparse.Namespace) -> dict[str, Any]:
+    from orthosis.sim.scenarios import parse_override
+
+    overrides = dict(parse_override(text) for text in args.overrides)
+    if args.seat_calibration:
+        overrides["estimator.seat_calibration"] = True
+    return overrides
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run ``orthosis simulate``.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        Parsed arguments (see :func:`configure`).
+
+    Returns
+    -------
+    int
+        Exit status.
+    """
+    from orthosis.sim.scenarios import SCENARIO_NAMES, load_scenario
+
+    overrides = _parse_overrides(args)
+    if args.monte_carlo is not None:
+        return _run_monte_carlo(args, overrides)
+    names: Sequence[str] = SCENARIO_NAMES if args.scenario in (None, "all") else [args.scenario]
+    scenarios = [load_scenario(name, overrides, seed=args.seed) for name in names]
+    if args.print_config:
+        for sc in scenarios:
+            sys.stdout.write(f"# --- scenario {sc.name} (from {sc.source}) ---\n{sc.to_toml()}\n")
+        return 0
+
+    from orthosis.recording import sensor_columns, write_csv
+    from orthosis.sim.plant import PlantRecord
+    from orthosis.sim.runner import plant_key, run_scenario, simulate_truth
+
+    out: Path = args.out
+    out.mkdir(parents=True, exist_ok=True)
+    doc: dict[str, Any] = {"scenarios": {}}
+    figures: list[Path] = []
+    plants: dict[str, PlantRecord] = {}  # the four paper scenarios share one plant run
+    for sc in scenarios:
+        log.info("simulating %s", sc.name)
+        key = plant_key(sc)
+        if key not in plants:
+            plants[key] = simulate_truth(sc)
+        result = run_scenario(sc, plants[key])
+        doc["scenarios"][sc.name] = result.to_json()
+        if not args.no_figures:
+            from orthosis.plots import save_scenario_figure
+
+            figures += save_scenario_figure(result, out)
+        if args.record:
+            cols = sensor_columns(
+                result.sensors.time_us, result.sensors.samples, result.sensors.valid
+            )
+            cols["reference_ankle_nm"] = result.truth.torque_nm[:, 0]
+            cols["reference_knee_nm"] = result.truth.torque_nm[:, 1]
+            cols["true_phi1_rad"] = result.truth.q[:, 0]
+            cols["true_phi2_rad"] = result.truth.q[:, 1]
+            write_csv(out / f"{sc.name}-sensors.csv", cols)
+    from orthosis.sim.claims import evaluate_claims
+
+    claims = evaluate_claims(doc["scenarios"])
+    doc["claims"] = claims
+    metrics_path = out / "metrics.json"
+    text = json.dumps(doc, indent=2, sort_keys=False)
+    metrics_path.write_text(text + "\n")
+    if args.json:
+        sys.stdout.write(text + "\n")
+    else:
+        _table(doc, sys.stdout)
+        _claims_table(claims, sys.stdout)
+        sys.stdout.write(f"\nwrote {metrics_path}")
+        if figures:
+            sys.stdout.write(f" and {len(figures)} figures in {out}/")
+        sys.stdout.write("\n")
+    if args.check_claims and not all(c["holds"] for c in claims):
+        return 1
+    return 0
+
+
+def _run_monte_carlo(args: argparse.Namespace, overrides: dict[str, Any]) -> int:
+    from orthosis.sim.montecarlo import run_monte_carlo
+    from orthosis.sim.scenarios import load_scenario
+
+    if args.monte_carlo < 1:
+        raise UsageError("--monte-carlo N needs N >= 1")
+    if args.scenario == "all":
+        raise UsageError("--monte-carlo runs one scenario: give --scenario NAME")
+    scenario = load_scenario(args.scenario or "mismatch", overrides, seed=args.seed)
+    seed = scenario.seed if args.seed is None else args.seed
+    result = run_monte_carlo(
+        scenario, args.monte_carlo, seed, progress=_ProgressBar("Monte Carlo", sys.stderr)
+    )
+    out: Path = args.out
+    out.mkdir(parents=True, exist_ok=True)
+    doc = {"monte_carlo": result.to_json()}
+    text = json.dumps(doc, indent=2)
+    path = out / "monte-carlo.json"
+    path.write_text(text + "\n")
+    figures: list[Path] = []
+    if not args.no_figures:
+        from orthosis.plots import save_monte_carlo_figure
+
+        figures = save_monte_carlo_figure(result, out)
+    if args.json:
+        sys.stdout.write(text + "\n")
+    else:
+        _monte_carlo_table(doc, sys.stdout)
+        sys.stdout.write(
+            f"\nwrote {path}" + (f" and {figures[0].stem}.png/.svg" if figures else "") + "\n"
+        )
+    return 0
+
+
+COMMAND = Command(
+    name="simulate",
+    help="run the paper's sit-to-stand experiments (or a Monte Carlo study)",
+    description="Simulate the sit-to-stand scenarios, estimate the knee torque with ID, GRF "
+    "and OBS, print the metrics, write figures and OUT/metrics.json.",
+    configure=configure,
+    run=run,
+)
