@@ -1,0 +1,184 @@
+//! The per-cycle core call of the estimator node: decode, E2E check and plausibility of every
+//! received frame, the estimator bundle, supervision, the assist law and the command shaping, and
+//! the encoded command (and, every tenth cycle, status) frame: one call, no allocation, no panic,
+//! bounded by [`MAX_FRAMES_PER_CYCLE`].
+//!
+//! Assist law (DESIGN.md section 9): all three estimators measure the total knee torque
+//! `T = wearer + motor`; with the ratio `a = motor / wearer` the command is
+//! `c = a / (1 + a) * T^`, which has no algebraic loop. The wearer's share is `T^` minus the
+//! motor torque the drive reports.
+//!
+//! Layout: [`config`] (the configuration), `rx` (per-frame checks: E2E, plausibility, the
+//! counter clock, what a cycle's frames carried), `cycle` (the per-cycle call: the estimator
+//! step, divergence gates, supervision, the assist law, the transmit encoding).
+
+mod config;
+mod cycle;
+mod rx;
+
+pub use config::{AssistSource, NodeConfig};
+
+use crate::estimator::{Estimates, Estimator, InputValidity};
+use crate::supervisor::{CycleHealth, Shaper, Supervisor};
+use crate::wire::{AliveCounter, CommandMode, E2eState, EstimatorState, FaultCode, FRAME_LEN};
+use crate::Vector2;
+use rx::CounterClock;
+
+/// Frames processed per cycle at most; further frames are rejected as [`Verdict::Overflow`].
+pub const MAX_FRAMES_PER_CYCLE: usize = 32;
+/// The status frame goes out every this many cycles (10 ms at 1 kHz).
+pub const STATUS_EVERY_CYCLES: u64 = 10;
+/// Added to the angle-change bound of the plausibility check (rad): five times the noise
+/// (2e-5 rad) is far below it, the 24-bit LSB (2e-7 rad) even more so.
+pub const ANGLE_CHECK_MARGIN_RAD: f64 = 1e-3;
+
+/// What the node did with one received frame. Only [`Verdict::Accepted`] frames are used.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[repr(u8)]
+pub enum Verdict {
+    /// Passed every check and used.
+    Accepted = 0,
+    /// No frame of the contract has this ID (addressing / insertion).
+    UnknownId = 1,
+    /// A frame the node sends itself (command, status): someone else is masquerading as it.
+    UnexpectedId = 2,
+    /// Not 8 bytes.
+    Length = 3,
+    /// CRC mismatch: corruption, or a frame protected for another data ID (masquerade).
+    Crc = 4,
+    /// Alive counter 15.
+    InvalidCounter = 5,
+    /// Same alive counter as the last accepted frame (repetition).
+    Repeated = 6,
+    /// Counter out of sequence (reordering, insertion).
+    WrongSequence = 7,
+    /// A signal outside its DBC range, or an unknown table value.
+    Range = 8,
+    /// The sensor itself reports a fault.
+    SensorFault = 9,
+    /// Fails a cross-signal check (angle change faster than possible, normal force against the
+    /// body weight).
+    Implausible = 10,
+    /// More than [`MAX_FRAMES_PER_CYCLE`] frames this cycle.
+    Overflow = 11,
+    /// Sent in an earlier cycle than the one it arrived in (unacceptable delay): its counter
+    /// is behind the sender's counter-to-cycle offset by more than
+    /// [`SupervisorConfig::max_frame_age_cycles`]. A stale angle used as the current one is a
+    /// step into the SVF (hundreds of N m in ID), so a late frame counts as a lost one.
+    Late = 12,
+}
+
+impl Verdict {
+    /// All verdicts in code order.
+    pub const ALL: [Verdict; 13] = [
+        Verdict::Accepted,
+        Verdict::UnknownId,
+        Verdict::UnexpectedId,
+        Verdict::Length,
+        Verdict::Crc,
+        Verdict::InvalidCounter,
+        Verdict::Repeated,
+        Verdict::WrongSequence,
+        Verdict::Range,
+        Verdict::SensorFault,
+        Verdict::Implausible,
+        Verdict::Overflow,
+        Verdict::Late,
+    ];
+
+    /// Upper-case name.
+    pub const fn name(self) -> &'static str {
+        match self {
+            Verdict::Accepted => "ACCEPTED",
+            Verdict::UnknownId => "UNKNOWN_ID",
+            Verdict::UnexpectedId => "UNEXPECTED_ID",
+            Verdict::Length => "LENGTH",
+            Verdict::Crc => "CRC",
+            Verdict::InvalidCounter => "INVALID_COUNTER",
+            Verdict::Repeated => "REPEATED",
+            Verdict::WrongSequence => "WRONG_SEQUENCE",
+            Verdict::Range => "RANGE",
+            Verdict::SensorFault => "SENSOR_FAULT",
+            Verdict::Implausible => "IMPLAUSIBLE",
+            Verdict::Overflow => "OVERFLOW",
+            Verdict::Late => "LATE",
+        }
+    }
+}
+
+/// A received frame.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct RxFrame<'a> {
+    /// CAN ID.
+    pub id: u32,
+    /// Data bytes (any length).
+    pub data: &'a [u8],
+}
+
+/// Counts of received frames by verdict.
+pub type VerdictCounts = [u32; 13];
+
+/// The result of one cycle.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CycleOutput {
+    /// Cycle index.
+    pub cycle: u64,
+    /// The KneeTorqueCommand frame to send now (ID [`KNEE_TORQUE_COMMAND_ID`]).
+    pub command: [u8; FRAME_LEN],
+    /// The EstimatorStatus frame to send now, every [`STATUS_EVERY_CYCLES`] cycles.
+    pub status: Option<[u8; FRAME_LEN]>,
+    /// Command (N m), > 0 extends the knee.
+    pub command_nm: f64,
+    /// Command mode.
+    pub mode: CommandMode,
+    /// Supervisor state.
+    pub state: EstimatorState,
+    /// Fault code.
+    pub fault: FaultCode,
+    /// The estimates of this cycle.
+    pub estimates: Estimates,
+    /// Which inputs were valid this cycle.
+    pub inputs: InputValidity,
+    /// Drive feedback valid this cycle.
+    pub drive_valid: bool,
+    /// Last valid motor torque from the drive (N m).
+    pub motor_nm: f64,
+    /// Knee torque of the assist source (N m).
+    pub source_nm: f64,
+    /// Active torque limit (N m).
+    pub limit_nm: f64,
+    /// Frames rejected so far.
+    pub rejected_total: u64,
+}
+
+/// The estimator node's core.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Node {
+    cfg: NodeConfig,
+    estimator: Estimator,
+    supervisor: Supervisor,
+    shaper: Shaper,
+    rx_encoder: E2eState,
+    rx_insole: E2eState,
+    rx_drive: E2eState,
+    rx_estop: E2eState,
+    rx_limit: E2eState,
+    rx_re_enable: E2eState,
+    clock_encoder: CounterClock,
+    clock_insole: CounterClock,
+    clock_drive: CounterClock,
+    tx_command: AliveCounter,
+    tx_status: AliveCounter,
+    health: CycleHealth,
+    last_angles: Option<(Vector2, u64)>,
+    last_disturbance: Option<Vector2>,
+    innovation_run: u16,
+    motor_nm: f64,
+    re_enable_ack: u8,
+    re_enable_pending: u8,
+    counts: VerdictCounts,
+    rejected_total: u64,
+    deadline_misses: u8,
+    body_weight_n: f64,
+    last_flexion_rad: f64,
+}
