@@ -8,6 +8,7 @@ margins for a shared 2-core machine is asserted.
 from __future__ import annotations
 
 import collections
+import heapq
 import json
 import sys
 import time
@@ -322,16 +323,16 @@ def test_sync_follows_the_arrival_phase() -> None:
     clock = WallClock(1000, t0_ns=0)
     node = EstimatorNode(bus, _config(), clock=clock, sync=True)
     for k in range(400):
-        node._follow_phase(50.0 + 0.5 * k)  # the sender's clock runs 500 ppm slow
+        node.phase.follow(50.0 + 0.5 * k)  # the sender's clock runs 500 ppm slow
     assert node.resyncs >= 1
     assert clock.t0_ns != 0
     moved_us = clock.t0_ns / 1000.0
     assert 100.0 < moved_us < 200.0 * node.resyncs
     before = (node.resyncs, clock.t0_ns, node.phase_us)
-    node._follow_phase(3000.0)  # a 3 ms stall: an outlier, ignored
+    node.phase.follow(3000.0)  # a 3 ms stall: an outlier, ignored
     assert (node.resyncs, clock.t0_ns, node.phase_us) == before
     for _ in range(60):  # the sender restarted 400 us later: re-acquired, origin follows
-        node._follow_phase(450.0 + node.phase_us - before[2])
+        node.phase.follow(450.0 + node.phase_us - before[2])
     assert node.resyncs > before[0]
     bus.shutdown()
 
@@ -366,3 +367,118 @@ def test_duration_histogram_percentiles() -> None:
     assert got == pytest.approx(exact, abs=0.25)
     assert hist.summary()["max"] == values.max()
     assert np.isnan(DurationHistogram().percentile(50.0))
+
+
+class TimedBus(can.BusABC):
+    """The test's own bus on the lockstep clock: each frame can be received from its time on.
+
+    ``recv`` returns the earliest frame that is due at the clock's ``now_us()`` (in the order the
+    test queued them), else None at once, as a bus with nothing (yet) to deliver does.
+    """
+
+    def __init__(self, clock: LockstepClock) -> None:
+        self.clock = clock
+        self.pending: list[tuple[int, int, can.Message]] = []
+        self.sent: list[can.Message] = []
+        super().__init__(channel="timed")
+
+    def at(self, t_us: int, msg: can.Message) -> None:
+        heapq.heappush(self.pending, (t_us, len(self.sent) + 10**6 + len(self.pending), msg))
+
+    def _recv_internal(self, timeout: float | None) -> tuple[can.Message | None, bool]:
+        if self.pending and self.pending[0][0] <= self.clock.now_us():
+            return heapq.heappop(self.pending)[2], False
+        return None, False
+
+    def send(self, msg: can.Message, timeout: float | None = None) -> None:
+        self.sent.append(msg)
+
+
+class SendTimes(can.Listener):
+    """Records the clock's time at every frame the node sends."""
+
+    def __init__(self, clock: LockstepClock) -> None:
+        self.clock = clock
+        self.us: list[int] = []
+
+    def on_message_received(self, msg: can.Message) -> None:
+        if not msg.is_rx:
+            self.us.append(self.clock.now_us())
+
+
+def _fd_copy(msg: can.Message) -> can.Message:
+    return can.Message(
+        arbitration_id=msg.arbitration_id, is_extended_id=False, is_fd=True, data=bytes(msg.data)
+    )
+
+
+def test_an_fd_frame_with_an_input_id_neither_ends_the_wait_nor_reaches_the_core(
+    frames_600: list[list[can.Message]],
+) -> None:
+    # Issue 10, item 7: the node's wait for its inputs and its input list for the core disagreed
+    # on FD frames. In cycle K an FD copy of the encoder frame arrives at t_K, the classic
+    # encoder frame 400 us later (before the 700 us close time). The FD frame is not a contract
+    # frame: the cycle waits on for the classic one, which the core gets in cycle K (before the
+    # fix, the FD frame ended the wait at t_K, cycle K had no encoder frame and the classic one
+    # went into cycle K + 1).
+    k = 300
+    clock = LockstepClock(1000)
+    bus = TimedBus(clock)
+    node = EstimatorNode(bus, _config(), clock=clock)
+    reference = orthosis.NodeCore(_config())
+    expected = []
+    for n, (drv, enc, ins) in enumerate(frames_600[: k + 20]):
+        t = n * 1000
+        if n == k:
+            for msg in (drv, _fd_copy(enc), ins):
+                bus.at(t, msg)
+            bus.at(t + 400, enc)
+        else:
+            for msg in (drv, enc, ins):
+                bus.at(t, msg)
+        node.run_cycle(n)
+        classic = [(m.arbitration_id, bytes(m.data)) for m in (drv, enc, ins)]
+        expected.append(bytes(reference.cycle(n, classic).command))
+    bus.shutdown()
+    h = node.history.arrays()
+    assert h["complete"].all()
+    assert h["rx"][k] == 4 and h["rx"][k + 1] == 3
+    assert h["rejected"][k] == 1 and h["rejected"].sum() == 1  # the FD frame, by the node
+    assert h["inputs_valid"][k].tolist() == [True, True, True]
+    # The core got exactly the classic frames of every cycle: the same commands, bit for bit.
+    assert [bytes(c) for c in h["commands"]] == expected
+
+
+@pytest.mark.parametrize("required", [False, True])
+def test_a_node_without_a_drive_does_not_wait_for_drive_feedback(
+    frames_600: list[list[can.Message]], required: bool
+) -> None:
+    # Issue 10, item 7: require_drive_feedback=False is read from the NodeConfig (it was always
+    # taken as True). On a bus without a drive, the node closes each cycle as soon as the encoder
+    # and insole frames are in and sends at t_n; a node that requires the feedback waits for it
+    # until the close time t_n + 700 us in every cycle.
+    clock = LockstepClock(1000)
+    bus = TimedBus(clock)
+    config = orthosis.NodeConfig(
+        estimator=load_scenario("noise").estimator_config(), require_drive_feedback=required
+    )
+    sends = SendTimes(clock)
+    node = EstimatorNode(bus, config, clock=clock, listeners=[sends])
+    assert (DRIVE in node.input_ids) is required
+    for n, (_, enc, ins) in enumerate(frames_600):
+        bus.at(n * 1000, enc)
+        bus.at(n * 1000, ins)
+        node.run_cycle(n)
+    bus.shutdown()
+    h = node.history.arrays()
+    sent = zip(sends.us, bus.sent, strict=True)
+    commands_at = [t for t, m in sent if m.arbitration_id == COMMAND]
+    assert len(commands_at) == 600 and not h["late"].any()
+    if required:
+        assert not h["complete"].any()
+        assert commands_at == [n * 1000 + 700 for n in range(600)]
+        assert h["state"][-1] == "SAFE_STOP" and h["fault"][-1] == "DRIVE_TIMEOUT"
+    else:
+        assert h["complete"].all()
+        assert commands_at == [n * 1000 for n in range(600)]
+        assert set(h["state"][300:]) == {"ASSIST"}
