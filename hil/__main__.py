@@ -22,6 +22,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any, TextIO
 
+from hil.faults import FAULT_HELP as _FAULT_HELP
 from orthosis.cli.app import EXIT_USAGE, Command, CommandLine
 from orthosis.errors import OrthosisError
 
@@ -29,17 +30,6 @@ __all__ = ["CLI", "EXIT_USAGE", "main", "print_tables"]
 
 #: Ratios of ``--assist-sweep``.
 SWEEP_RATIOS: tuple[float, ...] = (0.0, 0.25, 0.5, 1.0, 1.5, 2.0, 3.0, 5.0, 8.0)
-
-_FAULT_HELP = """\
-fault injection on the node's receiving side (repeatable), grammar:
-  KIND[=VALUE][:TARGET]:RATE            each frame with probability RATE (0..1)
-  KIND[=VALUE][:TARGET]:RATE*BURST      bursts of BURST frames, started with probability RATE
-  KIND[=VALUE][:TARGET]@START[+LENGTH]  every frame in the window (default: to the end)
-KIND: drop, silence, repeat[=N], delay[=T], reorder, corrupt[=BITS], masquerade[=ID], freeze,
-insert. TARGET: encoder, insole, drive, a DBC frame name, a CAN ID (0x110) or all (default).
-Times with a unit: 1.2s, 30ms, 500us. Examples: --fault drop:0.05 --fault corrupt:0.01
---fault silence:insole@1.2s+30ms --fault delay=3ms:encoder:0.02 --fault drop:insole:0.01*5"""
-
 
 def _configure_run(p: argparse.ArgumentParser) -> None:
     p.add_argument(

@@ -16,9 +16,13 @@ can only be missed for want of an input when the node's close guard is zero (DES
 from __future__ import annotations
 
 import time
+from typing import TYPE_CHECKING
 
 from orthosis.errors import ConfigError
 from orthosis.node import WallClock
+
+if TYPE_CHECKING:
+    from hil.faults import OverrunFaults
 
 __all__ = ["LockstepClock", "PacedClock"]
 
@@ -40,12 +44,18 @@ class LockstepClock:
         core's budget.
     epoch_s : float
         Unix time of simulated t = 0, for log timestamps, s.
+    overruns : hil.faults.OverrunFaults, optional
+        The ``overrun`` faults: the call of a cycle they select costs their duration instead.
     """
 
     simulated = True
 
     def __init__(
-        self, dt_us: int = 1000, call_cost_us: float = 0.0, epoch_s: float = LOCKSTEP_EPOCH_S
+        self,
+        dt_us: int = 1000,
+        call_cost_us: float = 0.0,
+        epoch_s: float = LOCKSTEP_EPOCH_S,
+        overruns: OverrunFaults | None = None,
     ) -> None:
         if dt_us <= 0:
             raise ConfigError(f"clock: dt_us must be > 0, got {dt_us}")
@@ -54,13 +64,18 @@ class LockstepClock:
         self.dt_us = int(dt_us)
         self.call_cost_us = float(call_cost_us)
         self.epoch_s = float(epoch_s)
+        self.overruns = overruns
+        #: Cycles whose call an overrun fault charged, with the cost, us.
+        self.charged: dict[int, float] = {}
         self.t_us = 0
+        self._cycle_us = 0
 
     def start(self) -> None:
         """Nothing to fix: simulated time starts at 0."""
 
     def begin_cycle(self, n: int) -> None:
         """Move to cycle `n`'s sample instant (time never goes back)."""
+        self._cycle_us = n * self.dt_us
         self.t_us = max(self.t_us, n * self.dt_us)
 
     def set_time_us(self, t_us: int) -> None:
@@ -89,7 +104,12 @@ class LockstepClock:
         return True
 
     def call_charge_us(self, measured_us: float) -> float:
-        """Return the simulated call cost, whatever the measured duration was."""
+        """Return the simulated cost of the cycle's call, whatever the measured duration was."""
+        if self.overruns is not None:
+            cost = self.overruns.cost_us(self._cycle_us)
+            if cost is not None:
+                self.charged[self._cycle_us // self.dt_us] = cost
+                return cost
         return self.call_cost_us
 
     def log_timestamp(self) -> float:

@@ -1,4 +1,4 @@
-"""Fault injection on the node's receiving side (issue 5 item 4): a wrapper around any bus.
+"""The rig's faults (issue 5 item 4): one grammar, injected on the node's receiving side.
 
 :class:`FaultInjectingBus` sits between the bus and the estimator node: the node receives
 through it, and it drops, repeats, delays, reorders, corrupts, masquerades, freezes, inserts or
@@ -23,6 +23,26 @@ insert     delivered, then an extra frame with the next counter    insertion
            and a valid CRC (the next genuine frame looks repeated)
 ========== ====================================================== =========================
 
+The same grammar says what a faulty sender or the operator does (the frame stays valid: same
+alive counter, CRC recomputed, so only the node's range, plausibility and divergence checks and
+its supervision can react), and what the node's own computer does:
+
+========== ============================================================================
+kind       what happens
+========== ============================================================================
+set        ``SIGNAL=V[,SIGNAL=V...]``: the selected frame's signals set to V (physical
+           units, a raw value or a label): a sensor's fault flag, a drive FAULT, a
+           reading of 5 body weights
+offset     ``SIGNAL+X`` or ``SIGNAL-X``: X added to the signal (an angle jump, a bias)
+drift      ``SIGNAL+X/s``: the signal moves away at X per second: the k-th frame of the
+           fault (k = 1, 2, ...) is off by ``k X dt``
+send       ``FRAME[,SIGNAL=V...]``: after each selected frame, one frame ``FRAME`` of
+           another sender with its own alive counter (from 0) and a valid CRC; signals not
+           given take their DBC minimum (``send=EStop:drive@1s+1ms``: one e-stop)
+overrun    ``T``: the node's core calls take T (lockstep only: the simulated duration the
+           node reports to the core's overrun check in the following cycle); no target
+========== ============================================================================
+
 Grammar of one ``--fault`` (repeatable; :func:`parse_fault`)::
 
     KIND[=VALUE][:TARGET]:RATE            each selected frame with probability RATE (0..1)
@@ -31,12 +51,15 @@ Grammar of one ``--fault`` (repeatable; :func:`parse_fault`)::
 
 ``TARGET`` is ``encoder``, ``insole``, ``drive`` (= ``feedback``), a DBC frame name, a CAN ID
 (``0x110``) or ``all`` (default: every frame). Times take a unit: ``1.2s``, ``30ms``, ``500us``.
+For ``overrun`` the rate and the schedule select core calls (cycles) instead of frames.
 Examples: ``drop:0.05``, ``corrupt:0.01``, ``silence:insole@1.2s+30ms``, ``delay=3ms:encoder:0.02``,
-``drop:insole:0.01*5``, ``masquerade=0x123:encoder@2s+10ms``.
+``drop:insole:0.01*5``, ``masquerade=0x123:encoder@2s+10ms``, ``set=InsoleFault=1:insole@1s``,
+``drift=KneeFlexion+2/s:encoder@1s``, ``overrun=800us@1s+10ms``.
 """
 
 from __future__ import annotations
 
+import functools
 import heapq
 import re
 from collections import deque
@@ -47,10 +70,18 @@ import can
 import numpy as np
 
 from orthosis import _core, wire
-from orthosis.errors import ConfigError
-from orthosis.node import copy_frame
+from orthosis.errors import ConfigError, FrameError
+from orthosis.node import FrameMessage, copy_frame
 
-__all__ = ["FAULT_KINDS", "FaultInjectingBus", "FaultSpec", "parse_fault"]
+__all__ = [
+    "BUS_FAULT_KINDS",
+    "FAULT_HELP",
+    "FAULT_KINDS",
+    "FaultInjectingBus",
+    "FaultSpec",
+    "OverrunFaults",
+    "parse_fault",
+]
 
 FAULT_KINDS: tuple[str, ...] = (
     "drop",
@@ -62,7 +93,30 @@ FAULT_KINDS: tuple[str, ...] = (
     "masquerade",
     "freeze",
     "insert",
+    "set",
+    "offset",
+    "drift",
+    "send",
+    "overrun",
 )
+
+#: The kinds :class:`FaultInjectingBus` acts on (``overrun`` acts in the lockstep clock).
+BUS_FAULT_KINDS: tuple[str, ...] = tuple(k for k in FAULT_KINDS if k != "overrun")
+
+#: The grammar, for a command line's help.
+FAULT_HELP = """\
+fault injection on the node's receiving side (repeatable), grammar:
+  KIND[=VALUE][:TARGET]:RATE            each frame with probability RATE (0..1)
+  KIND[=VALUE][:TARGET]:RATE*BURST      bursts of BURST frames, started with probability RATE
+  KIND[=VALUE][:TARGET]@START[+LENGTH]  every frame in the window (default: to the end)
+KIND: drop, silence, repeat[=N], delay[=T], reorder, corrupt[=BITS], masquerade[=ID], freeze,
+insert; a sender's or the operator's valid frames: set=SIGNAL=V[,...], offset=SIGNAL+X,
+drift=SIGNAL+X/s, send=FRAME[,SIGNAL=V...]; the node's computer: overrun=T (lockstep, no target).
+TARGET: encoder, insole, drive, a DBC frame name, a CAN ID (0x110) or all (default).
+Times with a unit: 1.2s, 30ms, 500us. Examples: --fault drop:0.05 --fault corrupt:0.01
+--fault silence:insole@1.2s+30ms --fault delay=3ms:encoder:0.02 --fault drop:insole:0.01*5
+--fault set=InsoleFault=1:insole@1s --fault drift=KneeFlexion+2/s:encoder@1s
+--fault send=EStop:drive@1s+1ms --fault overrun=800us@1s+10ms"""
 
 _TARGET_ALIASES = {
     "encoder": "JointEncoder",
@@ -215,20 +269,115 @@ def parse_fault(text: str) -> FaultSpec:
             raise ConfigError(f"--fault {text!r}: rate {rate} outside [0, 1]")
         if burst < 1:
             raise ConfigError(f"--fault {text!r}: burst must be >= 1")
+    if kind in _VALUE_REQUIRED and not value:
+        raise ConfigError(f"--fault {text!r}: {kind} needs a value ({_VALUE_REQUIRED[kind]})")
+    if kind == "overrun" and target is not None:
+        raise ConfigError(f"--fault {text!r}: overrun acts on the node's core calls, not a frame")
     if value:
-        _check_value(kind, value, text)
+        _check_value(kind, value, target, text)
     return FaultSpec(kind, value, target, rate, burst, start_us, length_us, s)
 
 
-def _check_value(kind: str, value: str, text: str) -> None:
-    if kind == "delay":
-        _parse_time_us(value, "delay")
+#: The kinds that need a value, with its form.
+_VALUE_REQUIRED = {
+    "set": "set=SIGNAL=V[,SIGNAL=V...]",
+    "offset": "offset=SIGNAL+X",
+    "drift": "drift=SIGNAL+X/s",
+    "send": "send=FRAME[,SIGNAL=V...]",
+    "overrun": "overrun=T, e.g. overrun=800us",
+}
+
+_NUMBER = r"[-+]?(?:0[xX][0-9a-fA-F]+|(?:[0-9]+\.?[0-9]*|\.[0-9]+)(?:[eE][-+]?[0-9]+)?)"
+_NAME = r"[A-Za-z_][A-Za-z0-9_]*"
+
+
+@dataclass(frozen=True)
+class _Change:
+    """One signal change of ``set`` (``op`` "="), ``offset`` ("+") or ``drift`` ("/s")."""
+
+    signal: str
+    op: str
+    value: float | str
+
+
+@functools.cache
+def _frame_specs() -> dict[int, dict[str, Any]]:
+    """Return the contract's frames by CAN ID (``orthosis._core.wire_frames``)."""
+    return {int(f["id"]): f for f in _core.wire_frames()}
+
+
+def _signal_specs(can_id: int | None) -> dict[str, dict[str, Any]]:
+    """Payload signals (not the E2E header) of one frame, or of every frame (`can_id` None)."""
+    frames = _frame_specs()
+    chosen = frames.values() if can_id is None else [frames[can_id]] if can_id in frames else []
+    return {
+        sig["name"]: sig
+        for f in chosen
+        for sig in f["signals"]
+        if sig["name"] not in ("CRC", "AliveCounter")
+    }
+
+
+def _number(text: str) -> float:
+    return float(int(text, 0)) if re.fullmatch(r"[-+]?0[xX][0-9a-fA-F]+", text) else float(text)
+
+
+def _parse_changes(kind: str, value: str, can_id: int | None, text: str) -> tuple[_Change, ...]:
+    """Parse the signal changes of ``set``, ``offset``, ``drift`` (and ``send``'s signals)."""
+    form = {
+        "set": rf"({_NAME})\s*=\s*({_NUMBER}|{_NAME})",
+        "offset": rf"({_NAME})\s*({_NUMBER})",
+        "drift": rf"({_NAME})\s*({_NUMBER})\s*/\s*s",
+    }[kind]
+    signals = _signal_specs(can_id)
+    out = []
+    for part in value.split(","):
+        m = re.fullmatch(r"\s*" + form + r"\s*", part)
+        if m is None:
+            raise ConfigError(f"--fault {text!r}: expected {_VALUE_REQUIRED[kind]}, got {part!r}")
+        name, raw = m.group(1), m.group(2)
+        where = "the contract" if can_id is None else f"frame 0x{can_id:03X}"
+        if name not in signals:
+            raise ConfigError(f"--fault {text!r}: {where} has no signal {name!r} to change")
+        if re.fullmatch(_NUMBER, raw):
+            number = _number(raw)
+        elif raw in signals[name]["choices"].values():
+            out.append(_Change(name, "=", raw))
+            continue
+        else:
+            labels = ", ".join(signals[name]["choices"].values()) or "none"
+            raise ConfigError(f"--fault {text!r}: {name} has no label {raw!r} (labels: {labels})")
+        out.append(_Change(name, {"set": "=", "offset": "+", "drift": "/s"}[kind], number))
+    return tuple(out)
+
+
+def _parse_send(value: str, text: str) -> tuple[int, dict[str, float | str]]:
+    """Parse ``send``'s ``FRAME[,SIGNAL=V...]``: the CAN ID and every payload signal's value."""
+    frame, _, rest = value.partition(",")
+    can_id = _parse_target(frame)
+    if can_id is None or can_id not in _frame_specs():
+        raise ConfigError(f"--fault {text!r}: send needs a frame of the contract, got {frame!r}")
+    signals: dict[str, float | str] = {
+        name: float(sig["minimum"]) for name, sig in _signal_specs(can_id).items()
+    }
+    for c in _parse_changes("set", rest, can_id, text) if rest else ():
+        signals[c.signal] = c.value
+    return can_id, signals
+
+
+def _check_value(kind: str, value: str, target: int | None, text: str) -> None:
+    if kind in ("delay", "overrun"):
+        _parse_time_us(value, kind)
     elif kind in ("repeat", "corrupt"):
         if not value.isdigit() or int(value) < 1:
             raise ConfigError(f"--fault {text!r}: {kind}=N needs a whole number N >= 1")
     elif kind == "masquerade":
         if not re.fullmatch(r"0[xX][0-9a-fA-F]+|[0-9]+", value) or int(value, 0) > 0x7FF:
             raise ConfigError(f"--fault {text!r}: masquerade=ID needs an 11-bit CAN ID")
+    elif kind in ("set", "offset", "drift"):
+        _parse_changes(kind, value, target, text)
+    elif kind == "send":
+        _parse_send(value, text)
     else:
         raise ConfigError(f"--fault {text!r}: {kind} takes no value")
 
@@ -242,11 +391,26 @@ class _Fault:
         self.burst_left = 0
         self.frozen: dict[int, int] = {}
         self.injected = 0
+        #: set, offset, drift: the signal changes; drift: frames changed so far, per CAN ID.
+        self.changes: tuple[_Change, ...] = ()
+        self.drifted: dict[int, int] = {}
+        #: send: the frame's CAN ID and signals.
+        self.send_id = 0
+        self.send_signals: dict[str, float | str] = {}
+        if spec.kind in ("set", "offset", "drift"):
+            self.changes = _parse_changes(spec.kind, spec.value, spec.target, spec.text)
+        elif spec.kind == "send":
+            self.send_id, self.send_signals = _parse_send(spec.value, spec.text)
 
     def selects(self, msg: can.Message, t_us: int) -> bool:
         s = self.spec
         if s.target is not None and msg.arbitration_id != s.target:
             return False
+        return self.triggered(t_us)
+
+    def triggered(self, t_us: int) -> bool:
+        """Whether the fault acts at `t_us` (its schedule, or its burst and rate draws)."""
+        s = self.spec
         if s.start_us is not None:
             return s.active_at(t_us)
         if self.burst_left > 0:
@@ -276,7 +440,19 @@ class FaultInjectingBus(can.BusABC):
     def __init__(self, bus: can.BusABC, faults: Any, clock: Any, seed: int = 0) -> None:
         self.inner = bus
         self.clock = clock
-        self.faults = [_Fault(f, seed, i) for i, f in enumerate(faults)]
+        # One generator per fault, seeded by its place in the list (overrun faults included, so
+        # adding one does not change the others' draws); overrun acts in the clock, not here.
+        self.faults = [
+            _Fault(f, seed, i) for i, f in enumerate(faults) if f.kind in BUS_FAULT_KINDS
+        ]
+        self.dt_s = 0.0
+        if any(f.spec.kind == "drift" for f in self.faults):
+            dt_us = getattr(clock, "dt_us", None)
+            if dt_us is None:
+                raise ConfigError("--fault drift needs a clock with a cycle period (dt_us)")
+            self.dt_s = int(dt_us) * 1e-6
+        #: send: the alive counter of each CAN ID sent.
+        self._send_counters: dict[int, int] = {}
         self._ready: deque[can.Message] = deque()
         self._delayed: list[tuple[int, int, can.Message]] = []
         self._held: tuple[int, can.Message] | None = None
@@ -381,7 +557,59 @@ class FaultInjectingBus(can.BusABC):
             c = _copy(m)
             c.data = bytearray(_core.wire_protect(m.arbitration_id, counter, bytes(m.data)))
             return [m, c]
+        if kind in ("set", "offset", "drift"):
+            return [self._rewrite(f, m)]
+        if kind == "send":
+            return [m, self._extra(f, m)]
         raise ConfigError(f"unknown fault kind {kind!r}")  # pragma: no cover
+
+    def _rewrite(self, f: _Fault, m: can.Message) -> can.Message:
+        """Return the frame with `f`'s signal changes, same alive counter, CRC recomputed.
+
+        A frame without any of the signals, or one that does not decode (corrupted by an
+        earlier fault, not 8 bytes, not of the contract), passes unchanged.
+        """
+        if len(m.data) != 8 or m.arbitration_id not in _frame_specs():
+            return m
+        try:
+            signals: dict[str, Any] = dict(_core.wire_decode(m.arbitration_id, bytes(m.data)))
+        except FrameError:
+            return m
+        counter = int(signals.pop("AliveCounter"))
+        signals.pop("CRC")
+        changes = [c for c in f.changes if c.signal in signals]
+        if not changes:
+            return m
+        k = 0
+        if f.spec.kind == "drift":
+            k = f.drifted[m.arbitration_id] = f.drifted.get(m.arbitration_id, 0) + 1
+        for c in changes:
+            if c.op == "=":
+                signals[c.signal] = c.value
+            elif c.op == "+":
+                signals[c.signal] = float(signals[c.signal]) + float(c.value)
+            else:
+                signals[c.signal] = float(signals[c.signal]) + k * float(c.value) * self.dt_s
+        try:
+            data = _core.wire_encode(m.arbitration_id, signals, counter)
+        except FrameError:
+            return m
+        c = _copy(m)
+        c.data = bytearray(data)
+        return c
+
+    def _extra(self, f: _Fault, m: can.Message) -> can.Message:
+        """Return `f`'s frame of another sender, received right after `m`."""
+        counter = self._send_counters.get(f.send_id, 0)
+        self._send_counters[f.send_id] = (counter + 1) % 15
+        return FrameMessage(
+            timestamp=m.timestamp,
+            arbitration_id=f.send_id,
+            is_extended_id=False,
+            data=bytearray(_core.wire_encode(f.send_id, f.send_signals, counter)),
+            channel=m.channel,
+            is_rx=True,
+        )
 
     # --- receiving --------------------------------------------------------------------------------
 
@@ -426,3 +654,43 @@ class FaultInjectingBus(can.BusABC):
 
 def _copy(m: can.Message) -> can.Message:
     return copy_frame(m)
+
+
+class OverrunFaults:
+    """The ``overrun`` faults: the simulated duration of the node's core calls (lockstep).
+
+    The lockstep clock asks for each cycle's call (:meth:`cost_us`); a fault selects the call
+    by its schedule or its rate and burst draws, like a frame.
+
+    Parameters
+    ----------
+    faults : sequence of FaultSpec
+        The run's faults (the ``overrun`` ones are used, each seeded by its place in the list,
+        as :class:`FaultInjectingBus` seeds the others).
+    seed : int
+        Seed of the random decisions.
+    """
+
+    def __init__(self, faults: Any, seed: int = 0) -> None:
+        self.faults = [
+            (_Fault(f, seed, i), float(_parse_time_us(f.value, "overrun")))
+            for i, f in enumerate(faults)
+            if f.kind == "overrun"
+        ]
+
+    def __bool__(self) -> bool:
+        return bool(self.faults)
+
+    @property
+    def injected(self) -> dict[str, int]:
+        """Core calls each fault made slow, by its spec text."""
+        return {f.spec.text: f.injected for f, _ in self.faults}
+
+    def cost_us(self, t_us: int) -> float | None:
+        """Duration of the core call of the cycle at `t_us`, us (None: no fault acts)."""
+        cost: float | None = None
+        for f, value in self.faults:
+            if f.triggered(t_us):
+                f.injected += 1
+                cost = value if cost is None else max(cost, value)
+        return cost

@@ -82,6 +82,7 @@ def replay(log_path: str | Path) -> ReplayResult:
         kwargs: dict[str, Any] = dict(doc["parameters"]["node_config_kwargs"])
         clock = doc["clock"]
         call_cost = float(clock["call_cost_us"])
+        overruns = {int(c): float(us) for c, us in clock.get("overrun_calls_us", [])}
         late = {int(c) for c in doc["late_cycles"]}
         expected = int(doc["log"]["frames"])
         first = int(doc.get("first_cycle", 0))
@@ -104,7 +105,7 @@ def replay(log_path: str | Path) -> ReplayResult:
             res = core.cycle(
                 n,
                 frames_of(pending),
-                last_call_us=call_cost if n > first else 0.0,
+                last_call_us=overruns.get(n - 1, call_cost) if n > first else 0.0,
                 missed_deadline=(n - 1) in late,
             )
             out.commands.append(bytes(res.command))

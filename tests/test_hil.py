@@ -11,28 +11,23 @@ import io
 import json
 import math
 import re
-import sys
 from contextlib import redirect_stdout
 from pathlib import Path
 
 import can
+import hil.faults
 import numpy as np
 import pytest
+from hil.__main__ import main as hil_main
+from hil.faults import FAULT_HELP, FAULT_KINDS, parse_fault
+from hil.plant import Drive, DriveParams
+from hil.recorder import read_log, read_sidecar, sidecar_path
+from hil.replay import replay
+from hil.runner import RigConfig, RunResult, hf_ratio, run
 
-ROOT = Path(__file__).resolve().parents[1]
-if str(ROOT) not in sys.path:
-    sys.path.insert(0, str(ROOT))
-
-from hil.__main__ import main as hil_main  # noqa: E402
-from hil.faults import FAULT_KINDS, parse_fault  # noqa: E402
-from hil.plant import Drive, DriveParams  # noqa: E402
-from hil.recorder import read_log, read_sidecar, sidecar_path  # noqa: E402
-from hil.replay import replay  # noqa: E402
-from hil.runner import RigConfig, RunResult, hf_ratio, run  # noqa: E402
-
-from orthosis import _core, wire  # noqa: E402
-from orthosis.errors import ConfigError, LogError  # noqa: E402
-from orthosis.sim.scenarios import SCENARIO_NAMES  # noqa: E402
+from orthosis import _core, wire
+from orthosis.errors import ConfigError, LogError
+from orthosis.sim.scenarios import SCENARIO_NAMES
 
 pytestmark = pytest.mark.hil
 
@@ -141,6 +136,24 @@ def test_lockstep_replay_gives_identical_commands(
     assert out.commands == list(res.history["commands"])
 
 
+def test_replay_of_a_run_with_overruns_is_identical(tmp_path: Path) -> None:
+    # Slow core calls (the overrun fault, simulated time) stop the node; the sidecar records
+    # which calls were slow, so the replay reports the same durations and stops the same way.
+    path = tmp_path / "overrun.blf"
+    faults = (parse_fault("overrun=800us@1s+6ms"),)
+    res = run(RigConfig(scenario="cop-step", faults=faults, duration_s=1.2, log_path=path))
+    assert res.injected == {"overrun=800us@1s+6ms": 6}
+    assert res.history["fault"][1005] == "OVERRUN" and res.history["state"][1004] == "ASSIST"
+    slow = [[n, 800.0] for n in range(1000, 1006)]
+    assert read_sidecar(path)["clock"]["overrun_calls_us"] == slow
+    assert replay(path).identical
+    # Without the slow calls the replay differs.
+    doc = read_sidecar(path)
+    doc["clock"]["overrun_calls_us"] = []
+    sidecar_path(path).write_text(json.dumps(doc))
+    assert not replay(path).identical
+
+
 def test_replay_detects_a_different_node(
     faulty_logged: dict[str, tuple[RunResult, Path]], tmp_path: Path
 ) -> None:
@@ -235,16 +248,15 @@ def test_fault_grammar() -> None:
     assert (f.value, f.target, f.rate, f.burst) == ("3ms", wire.frame_id("JointEncoder"), 0.02, 4)
     f = parse_fault("masquerade=0x123:0x100@2s")
     assert (f.value, f.target, f.start_us, f.length_us) == ("0x123", 0x100, 2_000_000, None)
-    assert set(FAULT_KINDS) >= {
-        "drop",
-        "repeat",
-        "delay",
-        "reorder",
-        "corrupt",
-        "masquerade",
-        "freeze",
-        "silence",
-    }
+    f = parse_fault("set=ToeNormalForce=700,DriveState=FAULT@1s")
+    assert (f.kind, f.value, f.target) == ("set", "ToeNormalForce=700,DriveState=FAULT", None)
+    f = parse_fault("drift=KneeFlexion-0.5/s:encoder@1s+700ms")
+    assert (f.kind, f.start_us, f.length_us) == ("drift", 1_000_000, 700_000)
+    f = parse_fault("overrun=800us@999ms")
+    assert (f.kind, f.value, f.target, f.start_us) == ("overrun", "800us", None, 999_000)
+    # Every kind is documented: in the module's tables and in the command line's help.
+    assert all(f"\n{k} " in hil.faults.__doc__ for k in FAULT_KINDS)  # type: ignore[operator]
+    assert all(re.search(rf"\b{k}\b", FAULT_HELP) for k in FAULT_KINDS)
     for bad, message in [
         ("explode:0.1", "unknown kind"),
         ("drop:1.5", "outside"),
@@ -253,13 +265,34 @@ def test_fault_grammar() -> None:
         ("drop:toe:0.1", "unknown target"),
         ("reorder=3:0.1", "takes no value"),
         ("masquerade=0x900:0.1", "11-bit"),
+        ("set:insole@1s", "needs a value"),
+        ("set=AnkleAngle=1.0:insole@1s", "no signal 'AnkleAngle'"),
+        ("set=DriveState=BROKEN@1s", "no label 'BROKEN'"),
+        ("set=AnkleAngle=nan@1s", "no label .nan."),
+        ("set=AnkleAngle=-inf@1s", "expected set=SIGNAL=V"),
+        ("offset=AnkleAngle*2@1s", "expected offset=SIGNAL"),
+        ("drift=KneeFlexion+2:encoder@1s", "expected drift=SIGNAL"),
+        ("send=KneeTorque@1s", "unknown target"),
+        ("send=EStop,EStopSource=HOLD@1s", "no label 'HOLD'"),
+        ("overrun=800:0.1", "unit"),
+        ("overrun=800us:encoder@1s", "core calls, not a frame"),
     ]:
         with pytest.raises(ConfigError, match=message):
             parse_fault(bad)
 
 
+#: A random-rate example of every fault kind (the kinds that need a value with one).
+RATE_EXAMPLES = {
+    "set": "set=InsoleFault=1:0.02",
+    "offset": "offset=AnkleAngle+0.01:0.02",
+    "drift": "drift=KneeFlexion+1/s:0.02",
+    "send": "send=TorqueLimitRequest,TorqueLimitRequested=100:drive:0.02",
+    "overrun": "overrun=600us:0.02",
+}
+
+
 def test_every_fault_kind_runs_without_raising() -> None:
-    faults = tuple(parse_fault(f"{k}:0.02") for k in FAULT_KINDS)
+    faults = tuple(parse_fault(RATE_EXAMPLES.get(k, f"{k}:0.02")) for k in FAULT_KINDS)
     res = run(RigConfig(scenario="cop-step", closed_loop=True, faults=faults, duration_s=1.0))
     assert res.cycles == 1001
     assert all(v > 0 for v in res.injected.values()), res.injected

@@ -10,7 +10,6 @@ from __future__ import annotations
 import collections
 import heapq
 import json
-import sys
 import time
 import uuid
 from pathlib import Path
@@ -18,25 +17,20 @@ from pathlib import Path
 import can
 import numpy as np
 import pytest
+from hil.clock import LockstepClock
 
-ROOT = Path(__file__).resolve().parents[1]
-if str(ROOT) not in sys.path:
-    sys.path.insert(0, str(ROOT))
-
-from hil.clock import LockstepClock  # noqa: E402
-
-import orthosis  # noqa: E402
-from orthosis import _core, wire  # noqa: E402
-from orthosis.errors import ConfigError  # noqa: E402
-from orthosis.node import (  # noqa: E402
+import orthosis
+from orthosis import _core, wire
+from orthosis.errors import ConfigError
+from orthosis.node import (
     DurationHistogram,
     EstimatorNode,
     FrameLog,
     WallClock,
     frames_of,
 )
-from orthosis.sim.runner import sense, simulate_truth  # noqa: E402
-from orthosis.sim.scenarios import load_scenario  # noqa: E402
+from orthosis.sim.runner import sense, simulate_truth
+from orthosis.sim.scenarios import load_scenario
 
 ENCODER, INSOLE, DRIVE = (wire.frame_id(n) for n in ("JointEncoder", "Insole", "DriveFeedback"))
 COMMAND, STATUS = wire.frame_id("KneeTorqueCommand"), wire.frame_id("EstimatorStatus")

@@ -1,14 +1,15 @@
 """Property tests (hypothesis) of the node core under random faults and random sensor garbage.
 
-Each example runs :class:`orthosis.NodeCore` on the lockstep clock (tools/safety_figures.py's
-:class:`Rig`, the ``cop-step`` sit-to-stand) from cycle 0 and injects random faults in the window
-[550, 900) (the start of the rise: the assist grows from 5 to 90 N m there). Invariants checked
-on every cycle:
+Each example runs the rig in lockstep (:mod:`hil.rig`, the ``cop-step`` sit-to-stand) from cycle 0
+and injects random faults in the window [550, 900) (the start of the rise: the assist grows from
+5 to 90 N m there), by editing each cycle's frames (DriveFeedback, JointEncoder, Insole) before
+they go on the bus, and by the ``overrun`` fault of the rig's vocabulary. Invariants checked on
+every cycle:
 
 * the command is finite, ``|c| <= limit in force <= hard limit``, ``|c_n - c_(n-1)| <= rate
   limit * dt``;
-* nothing raises out of ``cycle``; one verdict per frame fed, and the verdict counts add up to
-  the frames fed;
+* nothing raises out of ``cycle``; one verdict per frame the core was given, and the verdict
+  counts add up to those frames;
 * the command frame the node sends decodes to the command and mode it reports;
 * a frame with a non-zero verdict is never used: the run equals, bit for bit, the run in which
   those frames were never sent.
@@ -17,18 +18,42 @@ on every cycle:
 from __future__ import annotations
 
 import math
-import sys
-from pathlib import Path
 
 import numpy as np
+from hil.rig import Frame, Rig, lockstep
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 import orthosis
-from orthosis import _core
+from orthosis import _core, wire
 
-sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tools"))
-import safety_figures as sf
+ENC, INS, DRV = (wire.frame_id(n) for n in ("JointEncoder", "Insole", "DriveFeedback"))
+ESTOP, LIMIT, RE_ENABLE = (
+    wire.frame_id(n) for n in ("EStop", "TorqueLimitRequest", "ReEnableRequest")
+)
+COMMAND, STATUS = wire.frame_id("KneeTorqueCommand"), wire.frame_id("EstimatorStatus")
+VERDICT = {name: code for code, name in enumerate(orthosis.NodeCore.VERDICTS)}
+#: Every core call but the overruns' costs this much simulated time, us.
+CALL_COST_US = 5.0
+
+
+def flip_bits(data: bytes, bits: list[int]) -> bytes:
+    """Invert the given bit positions (0 = LSB of byte 0) of ``data``."""
+    out = bytearray(data)
+    for bit in bits:
+        out[bit // 8] ^= 1 << (bit % 8)
+    return bytes(out)
+
+
+def operator_frame(name: str, signals: dict[str, float | int | str], counter: int) -> Frame:
+    """Build a frame of the operator's (HMI) with its E2E header."""
+    return wire.frame_id(name), _core.wire_encode(name, signals, counter % 15)
+
+
+def given_to_core(frame: Frame) -> bool:
+    """Whether the node gives the frame to the core (an ID above 0x7FF goes out extended)."""
+    return frame[0] <= 0x7FF
+
 
 WINDOW = (550, 900)
 END = WINDOW[1] + 20
@@ -43,9 +68,7 @@ cycles = st.integers(WINDOW[0], WINDOW[1] - 1)
 input_index = st.integers(0, 2)
 byte_strings = st.binary(min_size=0, max_size=64)
 any_id = st.one_of(
-    st.sampled_from(
-        [sf.ENC, sf.INS, sf.DRV, sf.ESTOP, sf.LIMIT, sf.RE_ENABLE, sf.COMMAND, sf.STATUS]
-    ),
+    st.sampled_from([ENC, INS, DRV, ESTOP, LIMIT, RE_ENABLE, COMMAND, STATUS]),
     st.integers(0, 0x1FFFFFFF),
 )
 event = st.one_of(
@@ -64,19 +87,27 @@ event = st.one_of(
 
 
 class Faulty:
-    """Applies a list of events to the genuine frames of each cycle."""
+    """Applies a list of events to the genuine frames of each cycle (the rig's edit)."""
 
     def __init__(self, events: list[tuple]) -> None:
         self.by_cycle: dict[int, list[tuple]] = {}
         for e in events:
             self.by_cycle.setdefault(e[1], []).append(e)
-        self.later: dict[int, list[sf.Frame]] = {}
-        self.call_us: dict[int, float] = {}
+        self.later: dict[int, list[Frame]] = {}
         self.counter = 0
 
-    def __call__(self, n: int, frames: list[sf.Frame]) -> list[sf.Frame]:
+    def overruns(self) -> list[str]:
+        """Return the overrun events as faults (cycle n reports the call of cycle n - 1)."""
+        return [
+            f"overrun={round(e[2])}us@{e[1] - 1}ms+1ms"
+            for events in self.by_cycle.values()
+            for e in events
+            if e[0] == "overrun"
+        ]
+
+    def __call__(self, n: int, frames: list[Frame]) -> list[Frame]:
         frames = list(frames)
-        extra: list[sf.Frame] = []
+        extra: list[Frame] = []
         for e in self.by_cycle.get(n, []):
             kind = e[0]
             if kind in ("drop", "corrupt", "duplicate", "reorder", "delay", "valid_garbage"):
@@ -87,7 +118,7 @@ class Faulty:
                 if kind == "drop":
                     frames.pop(i)
                 elif kind == "corrupt":
-                    frames[i] = (cid, sf.flip_bits(data, [e[3]]))
+                    frames[i] = (cid, flip_bits(data, [e[3]]))
                 elif kind == "duplicate":
                     frames.insert(i + 1, (cid, data))
                 elif kind == "reorder" and i + 1 < len(frames):
@@ -102,20 +133,20 @@ class Faulty:
             elif kind == "garbage":
                 extra.append((e[2], e[3]))
             elif kind == "limit":
-                extra.append(sf.limit_frame(e[2], self.counter))
+                limit = {"TorqueLimitRequested": e[2]}
+                extra.append(operator_frame("TorqueLimitRequest", limit, self.counter))
                 self.counter += 1
             elif kind == "estop":
-                extra.append(sf.estop_frame(self.counter))
+                extra.append(operator_frame("EStop", {"EStopSource": 0}, self.counter))
                 self.counter += 1
             elif kind == "re_enable":
-                extra.append(sf.re_enable_frame(e[2], self.counter))
+                key = {"ReEnableKey": _core.WIRE_RE_ENABLE_KEY, "ReEnableRequestId": e[2]}
+                extra.append(operator_frame("ReEnableRequest", key, self.counter))
                 self.counter += 1
-            elif kind == "overrun":
-                self.call_us[n] = e[2]
         return self.later.pop(n, []) + frames + extra
 
 
-def check_invariants(rig: sf.Rig) -> None:
+def check_invariants(rig: Rig) -> None:
     rec = rig.record
     c = rec.array("command_nm")
     lim = rec.array("limit_nm")
@@ -141,8 +172,10 @@ def test_random_faults_keep_the_command_finite_limited_and_rate_limited(
     events: list[tuple],
 ) -> None:
     faulty = Faulty(events)
-    rig = sf.Rig(keep_results=True)
-    rig.run(END, faulty, call_us=lambda n: faulty.call_us.get(n, 5.0))
+    with lockstep(
+        *faulty.overruns(), edit=faulty, keep_results=True, call_cost_us=CALL_COST_US
+    ) as rig:
+        rig.run(END)
     check_invariants(rig)
     # Every state is one of the contract's, and a safe stop is latched without a re-enable.
     states = rig.record.state
@@ -158,7 +191,7 @@ rejected_event = st.one_of(
     st.tuples(
         st.just("garbage"),
         cycles,
-        st.one_of(st.sampled_from([sf.COMMAND, sf.STATUS]), st.integers(0x201, 0x1FFFFFFF)),
+        st.one_of(st.sampled_from([COMMAND, STATUS]), st.integers(0x201, 0x1FFFFFFF)),
         byte_strings,
     ),
     st.tuples(st.just("short"), cycles, input_index, st.integers(0, 7)),
@@ -174,7 +207,7 @@ def test_a_frame_with_a_nonzero_verdict_is_never_used(events: list[tuple]) -> No
     for e in events:
         by_cycle.setdefault(e[1], []).append(e)
 
-    def faulty(n: int, frames: list[sf.Frame]) -> list[tuple[sf.Frame, bool]]:
+    def faulty(n: int, frames: list[Frame]) -> list[tuple[Frame, bool]]:
         # entries [frame, genuine, index of the original frame or -1]
         out: list[list] = [[f, True, k] for k, f in enumerate(frames)]
         # Corrupt and truncate first, then duplicate: a copy of an intact frame is a repetition,
@@ -192,40 +225,43 @@ def test_a_frame_with_a_nonzero_verdict_is_never_used(events: list[tuple]) -> No
             if e[0] in ("corrupt", "short") and not out[k][1]:
                 continue  # one fault per frame (two flips of one bit would undo each other)
             if e[0] == "corrupt":
-                out[k] = [(cid, sf.flip_bits(data, [e[3]])), False, e[2]]
+                out[k] = [(cid, flip_bits(data, [e[3]])), False, e[2]]
             elif e[0] == "short":
                 out[k] = [(cid, data[: e[3]]), False, e[2]]
             elif e[0] == "duplicate":
                 out.insert(k + 1, [(cid, data), False, -1])
         return [(x[0], x[1]) for x in out]
 
-    a = sf.Rig(keep_results=True)
-    marked: dict[int, list[tuple[sf.Frame, bool]]] = {}
+    # The frames of each cycle as sent, marked genuine or not; the core is given the contract
+    # frames of them (an extended ID the node rejects itself), one verdict each, in order.
+    marked: dict[int, list[tuple[Frame, bool]]] = {}
 
-    def inject_a(n: int, frames: list[sf.Frame]) -> list[sf.Frame]:
+    def edit_a(n: int, frames: list[Frame]) -> list[Frame]:
         marked[n] = faulty(n, frames)
         return [f for f, _ in marked[n]]
 
-    a.run(END, inject_a)
+    with lockstep(edit=edit_a, keep_results=True) as a:
+        a.run(END)
     check_invariants(a)
-    rejected = {
-        (n, k) for n, v in enumerate(a.record.verdicts) for k, code in enumerate(v) if code != 0
+    passed = {n: [(f, g) for f, g in fs if given_to_core(f)] for n, fs in marked.items()}
+    used = {
+        n: [f for (f, _), code in zip(passed[n], a.record.verdicts[n], strict=True) if code == 0]
+        for n in passed
     }
     # Every faulty frame was rejected (a single flipped bit always fails the CRC) ...
     assert all(
-        (n, k) in rejected for n, fs in marked.items() for k, (_, g) in enumerate(fs) if not g
+        code != 0
+        for n in passed
+        for (_, genuine), code in zip(passed[n], a.record.verdicts[n], strict=True)
+        if not genuine
     )
 
     # ... and without them the run is the same, bit for bit.
-    def inject_b(n: int, frames: list[sf.Frame]) -> list[sf.Frame]:
-        return [
-            f
-            for k, (f, _) in enumerate(marked.get(n, [(x, True) for x in frames]))
-            if (n, k) not in rejected
-        ]
+    def edit_b(n: int, frames: list[Frame]) -> list[Frame]:
+        return used[n]
 
-    b = sf.Rig()
-    b.run(END, inject_b)
+    with lockstep(edit=edit_b) as b:
+        b.run(END)
     for name in ("id_nm", "grf_nm", "obs_nm", "command_nm", "limit_nm", "state", "fault"):
         assert getattr(a.record, name) == getattr(b.record, name), name
 
@@ -240,10 +276,10 @@ def test_random_sensor_garbage_with_valid_protection(garbage: list[tuple]) -> No
     # Random payloads with a correct CRC and counter: they pass the E2E check, so only the DBC
     # range, the value tables and the plausibility checks stand between them and the filters.
     faulty = Faulty([("valid_garbage", n, i, p) for n, i, p in garbage])
-    rig = sf.Rig(keep_results=True)
-    rig.run(END, faulty)
+    with lockstep(edit=faulty, keep_results=True) as rig:
+        rig.run(END)
     check_invariants(rig)
-    allowed = {sf.VERDICT[v] for v in ("ACCEPTED", "RANGE", "SENSOR_FAULT", "IMPLAUSIBLE")}
+    allowed = {VERDICT[v] for v in ("ACCEPTED", "RANGE", "SENSOR_FAULT", "IMPLAUSIBLE")}
     for n, i, _ in garbage:
         assert rig.record.verdicts[n][i] in allowed
 
