@@ -377,7 +377,7 @@ class FaultInjectingBus(can.BusABC):
         if kind == "insert":
             if len(m.data) != 8 or (m.data[1] & 0x0F) > 14:
                 return [m]
-            counter = ((m.data[1] & 0x0F) + 1) % 15
+            counter = wire.alive_counter((m.data[1] & 0x0F) + 1)  # the next one
             c = _copy(m)
             c.data = bytearray(_core.wire_protect(m.arbitration_id, counter, bytes(m.data)))
             return [m, c]

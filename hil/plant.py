@@ -2,9 +2,9 @@
 
 Every cycle ``n`` the plant node sends, at the sample instant ``t_n = n dt``, the drive's
 ``DriveFeedback`` and the sensors' ``JointEncoder`` and ``Insole`` frames (encoded by the core's
-codec, ``orthosis._core.wire_encode``, with their E2E header); then it takes the knee-torque
-commands
-the node sent, and the plant integrates the step ``[t_n, t_{n+1}]``.
+codec with their E2E header: the sample through :func:`orthosis.wire.sample_frames`); then it
+takes the knee-torque commands the node sent, and the plant integrates the step
+``[t_n, t_{n+1}]``.
 
 Two plants:
 
@@ -427,26 +427,15 @@ class PlantNode:
         self.plant = plant
         self.drive = drive
         self.log_timestamp = log_timestamp
-        self.ids = {
-            name: wire.frame_id(name) for name in ("DriveFeedback", "JointEncoder", "Insole")
-        }
-        self.counters = dict.fromkeys(self.ids.values(), 0)
+        self.feedback_id = wire.frame_id("DriveFeedback")
+        #: Cycles prepared so far: each sender's frame count, which gives its alive counter.
+        self.prepared = 0
         self.sent = 0
         self.sent_lengths: list[int] = []
         self.sent_frames: list[tuple[int, bytes]] = []
         self.send_errors = 0
         self.motor_nm: list[float] = []
         self._pending: list[can.Message] = []
-
-    def _message(self, name: str, signals: dict[str, Any]) -> can.Message:
-        can_id = self.ids[name]
-        counter = self.counters[can_id]
-        self.counters[can_id] = (counter + 1) % 15
-        return FrameMessage(
-            arbitration_id=can_id,
-            is_extended_id=False,
-            data=_core.wire_encode(name, signals, counter),
-        )
 
     def prepare(self, n: int) -> list[can.Message]:
         """Sample cycle `n` and encode its frames: drive feedback, encoders, insole.
@@ -462,27 +451,12 @@ class PlantNode:
             The frames, in sending order (also kept for :meth:`transmit`).
         """
         s = self.plant.sample(n)
+        counter = wire.alive_counter(self.prepared)
+        self.prepared += 1
+        feedback = _core.wire_encode("DriveFeedback", self.drive.feedback_signals(), counter)
         self._pending = [
-            self._message("DriveFeedback", self.drive.feedback_signals()),
-            self._message(
-                "JointEncoder",
-                {
-                    "AnkleEncoderFault": 0,
-                    "KneeEncoderFault": 0,
-                    "AnkleAngle": float(s[0]),
-                    "KneeFlexion": float(s[1]),
-                },
-            ),
-            self._message(
-                "Insole",
-                {
-                    "InsoleFault": 0,
-                    "ToeNormalForce": float(s[2]),
-                    "HeelNormalForce": float(s[3]),
-                    "ToeShearForce": float(s[4]),
-                    "HeelShearForce": float(s[5]),
-                },
-            ),
+            FrameMessage(arbitration_id=can_id, is_extended_id=False, data=data)
+            for can_id, data in [(self.feedback_id, feedback), *wire.sample_frames(s, counter)]
         ]
         return self._pending
 

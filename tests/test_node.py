@@ -77,47 +77,16 @@ def _sensor_frames(n_cycles: int) -> list[list[can.Message]]:
     samples = sense(sc, simulate_truth(sc)).samples[:n_cycles]
     out = []
     for n, s in enumerate(samples):
-        c = n % 15
+        c = wire.alive_counter(n)
+        feedback = _core.wire_encode(
+            "DriveFeedback",
+            {"DriveState": "ENABLED", "MotorTorque": 0.0, "LastCommandCounter": 15},
+            c,
+        )
         out.append(
             [
-                can.Message(
-                    arbitration_id=DRIVE,
-                    is_extended_id=False,
-                    data=_core.wire_encode(
-                        "DriveFeedback",
-                        {"DriveState": "ENABLED", "MotorTorque": 0.0, "LastCommandCounter": 15},
-                        c,
-                    ),
-                ),
-                can.Message(
-                    arbitration_id=ENCODER,
-                    is_extended_id=False,
-                    data=_core.wire_encode(
-                        "JointEncoder",
-                        {
-                            "AnkleEncoderFault": 0,
-                            "KneeEncoderFault": 0,
-                            "AnkleAngle": float(s[0]),
-                            "KneeFlexion": float(s[1]),
-                        },
-                        c,
-                    ),
-                ),
-                can.Message(
-                    arbitration_id=INSOLE,
-                    is_extended_id=False,
-                    data=_core.wire_encode(
-                        "Insole",
-                        {
-                            "InsoleFault": 0,
-                            "ToeNormalForce": float(s[2]),
-                            "HeelNormalForce": float(s[3]),
-                            "ToeShearForce": float(s[4]),
-                            "HeelShearForce": float(s[5]),
-                        },
-                        c,
-                    ),
-                ),
+                can.Message(arbitration_id=can_id, is_extended_id=False, data=data)
+                for can_id, data in [(DRIVE, feedback), *wire.sample_frames(s, c)]
             ]
         )
     return out

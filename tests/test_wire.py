@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import importlib.util
 import math
+import sys
 from pathlib import Path
 from typing import Any
 
@@ -138,7 +139,11 @@ def test_helper_lookups_come_from_the_dbc() -> None:
 
 
 def test_core_specs_equal_the_dbc() -> None:
-    """The Python side of the drift check (the Rust test parses the DBC text itself)."""
+    """The core's frame descriptions, generated from the DBC, equal cantools' reading of it.
+
+    cantools parses the DBC independently of tools/gen_wire.py (which also uses cantools, but
+    only to read the file: the layout, scaling and ranges the core carries are compared here).
+    """
     specs = _core.wire_frames()
     assert [f["name"] for f in specs] == [m.name for m in MESSAGES]
     for f, m in zip(specs, MESSAGES, strict=True):
@@ -409,6 +414,70 @@ def test_decode_never_raises_anything_but_frame_error() -> None:
 
 
 # -------------------------------------------------------------------------------------------
+# The sample encoder and the alive counter
+# -------------------------------------------------------------------------------------------
+
+
+def test_sample_frames_equal_cantools_frames_of_the_same_signals() -> None:
+    """The one sample-to-frames mapping, against cantools given the signals by name."""
+    rng = np.random.default_rng(11)
+    enc, ins = DB.get_message_by_name("JointEncoder"), DB.get_message_by_name("Insole")
+    for n in range(300):
+        row = [
+            rng.uniform(0.8, 2.3),
+            rng.uniform(-0.3, 2.4),
+            rng.uniform(-1100, 650),
+            rng.uniform(-150, 1800),
+            rng.uniform(-240, 240),
+            rng.uniform(-240, 240),
+        ]
+        valid = (bool(rng.integers(2)), bool(rng.integers(2)), bool(rng.integers(2)))
+        counter = n % 15
+        frames = wire.sample_frames(np.asarray(row), counter, valid=valid, strict=True)
+        expected_enc = cantools_frame(
+            "JointEncoder",
+            {
+                "AnkleEncoderFault": int(not valid[0]),
+                "KneeEncoderFault": int(not valid[1]),
+                "AnkleAngle": row[0],
+                "KneeFlexion": row[1],
+            },
+            counter,
+        )
+        expected_ins = cantools_frame(
+            "Insole",
+            {
+                "InsoleFault": int(not valid[2]),
+                "ToeNormalForce": row[2],
+                "HeelNormalForce": row[3],
+                "ToeShearForce": row[4],
+                "HeelShearForce": row[5],
+            },
+            counter,
+        )
+        assert frames == [(enc.frame_id, expected_enc), (ins.frame_id, expected_ins)]
+
+
+def test_sample_frames_clamp_or_reject() -> None:
+    seated = [1.745, 1.658, 100.0, 300.0, 1.0, -1.0]
+    (_, enc), _ = wire.sample_frames([3.0, *seated[1:]], 0)
+    assert _core.wire_decode(0x100, enc)["AnkleAngle"] == pytest.approx(2.4)
+    with pytest.raises(FrameError, match="outside the DBC range, first AnkleAngle"):
+        wire.sample_frames([3.0, *seated[1:]], 0, strict=True)
+    with pytest.raises(FrameError, match="HeelShearForce: value is not finite"):
+        wire.sample_frames([*seated[:5], math.nan], 0)
+    with pytest.raises(FrameError, match="alive counter must be 0..14"):
+        wire.sample_frames(seated, 15)
+    with pytest.raises((TypeError, ValueError)):
+        wire.sample_frames(seated[:5], 0)
+
+
+def test_alive_counter_steps_through_0_to_14() -> None:
+    assert [wire.alive_counter(n) for n in range(32)] == [n % 15 for n in range(32)]
+    assert wire.alive_counter(10**18) == 10**18 % 15
+
+
+# -------------------------------------------------------------------------------------------
 # Encoding errors and saturation
 # -------------------------------------------------------------------------------------------
 
@@ -552,35 +621,12 @@ def sts_sensors() -> dict[str, Any]:
 
 
 def over_the_wire(samples: np.ndarray) -> np.ndarray:
-    """Every sample row through the core's encoder and decoder frames (strict: no clamping)."""
+    """Every sample row through the core's sample encoder and frame decoder (strict: no clamping)."""
     out = np.empty_like(samples)
     for n, row in enumerate(samples):
-        counter = n % 15
-        enc = _core.wire_encode(
-            "JointEncoder",
-            {
-                "AnkleEncoderFault": 0,
-                "KneeEncoderFault": 0,
-                "AnkleAngle": row[0],
-                "KneeFlexion": row[1],
-            },
-            counter,
-            strict=True,
-        )
-        ins = _core.wire_encode(
-            "Insole",
-            {
-                "InsoleFault": 0,
-                "ToeNormalForce": row[2],
-                "HeelNormalForce": row[3],
-                "ToeShearForce": row[4],
-                "HeelShearForce": row[5],
-            },
-            counter,
-            strict=True,
-        )
-        e = _core.wire_decode(0x100, enc)
-        i = _core.wire_decode(0x110, ins)
+        (enc_id, enc), (ins_id, ins) = wire.sample_frames(row, wire.alive_counter(n), strict=True)
+        e = _core.wire_decode(enc_id, enc)
+        i = _core.wire_decode(ins_id, ins)
         out[n] = (
             e["AnkleAngle"],
             e["KneeFlexion"],
@@ -645,27 +691,34 @@ def test_estimates_over_the_wire_match_offline(name: str, sts_sensors: dict[str,
 
 
 def test_bus_load() -> None:
+    assert wire.BIT_RATE_BPS == DB.dbc.attributes["Baudrate"].value  # type: ignore[union-attr]
     assert wire.frame_bits_nominal(8) == 111
     assert wire.frame_bits_worst_case(8) == 135
+    assert wire.frame_bits_nominal(0) == 47 and wire.frame_bits_worst_case(0) == 55
     load = wire.bus_load_pct()
     # Four 1 kHz frames (44.4 % / 54.0 %) plus the 100 Hz status (1.11 % / 1.35 %).
     assert load["nominal"] == pytest.approx(44.4 + 1.11)
     assert load["worst_case"] == pytest.approx(54.0 + 1.35)
-    assert wire.cyclic_frames()["EstimatorStatus"] == 10.0
+    assert wire.cyclic_frames() == {
+        m.name: float(m.cycle_time) for m in MESSAGES if m.cycle_time
+    }
+    assert wire.periodic_bits_per_s()["EstimatorStatus"] == (100.0, 11_100.0, 13_500.0)
 
 
-def _generator() -> Any:
-    spec = importlib.util.spec_from_file_location(
-        "gen_frames_doc", ROOT / "tools" / "gen_frames_doc.py"
-    )
+def _tool(name: str) -> Any:
+    """Import ``tools/<name>.py`` by its path (tools/ is not a package), once."""
+    if name in sys.modules:
+        return sys.modules[name]
+    spec = importlib.util.spec_from_file_location(name, ROOT / "tools" / f"{name}.py")
     assert spec is not None and spec.loader is not None
     module = importlib.util.module_from_spec(spec)
+    sys.modules[name] = module  # dataclasses look their module up there
     spec.loader.exec_module(module)
     return module
 
 
 def test_frames_doc_is_generated_from_the_dbc() -> None:
-    gen = _generator()
+    gen = _tool("gen_frames_doc")
     committed = (ROOT / "docs" / "frames.md").read_text(encoding="utf-8")
     assert committed == gen.render(), "docs/frames.md is stale: run python tools/gen_frames_doc.py"
     # The package ships the repository's DBC (installed or not).
@@ -674,3 +727,67 @@ def test_frames_doc_is_generated_from_the_dbc() -> None:
         assert f"| 0x{m.frame_id:03X} | [{m.name}]" in committed
     assert "**45.51 %** | **55.35 %**" in committed
     assert gen.main(["--check"]) == 0
+
+
+def test_rust_frames_are_generated_from_the_dbc() -> None:
+    """crates/estimator/src/wire/frames.rs is what tools/gen_wire.py makes of the DBC now."""
+    gen = _tool("gen_wire")
+    committed = gen.OUT.read_text(encoding="utf-8")
+    assert committed.startswith("// @generated by tools/gen_wire.py")
+    assert committed == gen.render(), "frames.rs is stale: run python tools/gen_wire.py"
+    assert gen.DBC.read_bytes() == wire.dbc_path().read_bytes()
+    assert gen.main(["--check"]) == 0
+
+
+def _edited_dbc(tmp_path: Path, *edits: tuple[str, str]) -> Path:
+    text = wire.dbc_path().read_text(encoding="utf-8")
+    for old, new in edits:
+        assert old in text, old
+        text = text.replace(old, new)
+    path = tmp_path / "edited.dbc"
+    path.write_text(text, encoding="utf-8")
+    return path
+
+
+def test_a_new_frame_and_signal_are_one_dbc_edit(tmp_path: Path) -> None:
+    """A counter echo in bits 14-15 of the encoder frame and a new frame: the code follows."""
+    gen = _tool("gen_wire")
+    dbc = _edited_dbc(
+        tmp_path,
+        (
+            ' SG_ KneeEncoderFault : 13|1@1+ (1,0) [0|1] "" ESTIMATOR\n',
+            ' SG_ KneeEncoderFault : 13|1@1+ (1,0) [0|1] "" ESTIMATOR\n'
+            ' SG_ SyncEcho : 14|2@1+ (1,0) [0|3] "" ESTIMATOR\n',
+        ),
+        (
+            "BO_ 512 EstimatorStatus: 8 ESTIMATOR",
+            'BO_ 8 Sync: 8 ESTIMATOR\n SG_ CRC : 0|8@1+ (1,0) [0|255] "" ENCODER\n'
+            ' SG_ AliveCounter : 8|4@1+ (1,0) [0|14] "" ENCODER\n\n'
+            "BO_ 512 EstimatorStatus: 8 ESTIMATOR",
+        ),
+    )
+    text = gen.render(dbc)
+    assert "pub sync_echo: u8," in text
+    assert "let sync_echo = r.uint(&Self::SYNC_ECHO)?;" in text
+    assert "pub const SYNC_ID: u16 = 0x008;" in text
+    assert "pub struct Sync {}" in text
+    assert "Ok(SYNC_ID) => Sync::decode(id, dlc, data).map(Frame::Sync)," in text
+    assert "pub const FRAMES: [&FrameSpec; 9]" in text
+
+
+@pytest.mark.parametrize(
+    ("old", "new", "match"),
+    [
+        ("AnkleAngle : 16|24@1+", "AnkleAngle : 13|24@1+", "overlapping"),
+        ("[0.75|2.4]", "[0.75000001|2.4]", "not on the raw grid"),
+        ('VAL_ 32 Mode 3 "ZERO_TORQUE"', 'VAL_ 32 Mode 3 "ZERO"', "exactly one VAL_TABLE_"),
+        ("SG_ AliveCounter : 8|4@1+ (1,0) [0|14] \"\" HMI,DRIVE", "SG_ AliveCounter : 8|4@1+ (1,0) [0|13] \"\" HMI,DRIVE", "E2E header"),
+        ('SG_ 128 LastCommandCounter "CounterEcho"', 'SG_ 128 LastCommandCounter "Echo"', "GenSigKind"),
+    ],
+)
+def test_the_generator_refuses_what_it_cannot_map(
+    tmp_path: Path, old: str, new: str, match: str
+) -> None:
+    gen = _tool("gen_wire")
+    with pytest.raises(gen.DbcError, match=match):
+        gen.load(_edited_dbc(tmp_path, (old, new)))

@@ -6,7 +6,8 @@ Usage::
     python tools/gen_frames_doc.py --check    # exit 1 if docs/frames.md is out of date
 
 ``tests/test_wire.py`` runs the same rendering and checks the committed file equals it, so the
-document cannot drift from the contract. Needs cantools; does not need the native module.
+document cannot drift from the contract. Needs cantools (to read the DBC's comments) and the
+native module (the bit rate and the frame bits are the core's).
 """
 
 from __future__ import annotations
@@ -17,22 +18,14 @@ from pathlib import Path
 
 import cantools
 
+from orthosis import wire
+
 ROOT = Path(__file__).resolve().parent.parent
 DBC = ROOT / "python" / "orthosis" / "data" / "orthosis.dbc"
 OUT = ROOT / "docs" / "frames.md"
 
-#: Bus bit rate (bit/s) the load is computed for.
-BIT_RATE_BPS = 1_000_000
-
-
-def frame_bits_nominal(data_len: int) -> int:
-    """Bits of a classic 11-bit-ID data frame without stuffing (111 for 8 bytes)."""
-    return 19 + 8 * data_len + 16 + 2 + 7 + 3
-
-
-def frame_bits_worst_case(data_len: int) -> int:
-    """Bits of the same frame with worst-case stuffing (135 for 8 bytes)."""
-    return frame_bits_nominal(data_len) + (34 + 8 * data_len - 1) // 4
+#: Bus bit rate (bit/s) the load is computed for: the DBC's, from the core.
+BIT_RATE_BPS = wire.BIT_RATE_BPS
 
 
 def _num(x: float | int | None) -> str:
@@ -87,8 +80,8 @@ def render(dbc_path: Path = DBC) -> str:
         "identifiers, DLC 8, Intel (little-endian) byte order, "
         f"{BIT_RATE_BPS / 1e6:g} Mbit/s. The DBC is the source; this page is generated from "
         "it (`python tools/gen_frames_doc.py`) and `tests/test_wire.py` checks that the two "
-        "agree. The Rust core (`orthosis_estimator::wire`) mirrors every constant, checked by "
-        "`crates/estimator/tests/wire.rs`."
+        "agree. The Rust core's frame code (`orthosis_estimator::wire::frames`) is generated from "
+        "it too (`python tools/gen_wire.py`), checked the same way."
     )
     w("")
     w(
@@ -163,7 +156,7 @@ def render(dbc_path: Path = DBC) -> str:
     w("")
     w("## Bus load")
     w("")
-    n8_nom, n8_worst = frame_bits_nominal(8), frame_bits_worst_case(8)
+    n8_nom, n8_worst = wire.frame_bits_nominal(8), wire.frame_bits_worst_case(8)
     w(
         f"A classic base-format data frame with 8 data bytes is {n8_nom} bits: SOF, 11-bit ID, "
         "RTR, IDE, r0 and DLC (19), 64 data bits, the 15-bit CRC and its delimiter (16), ACK "
@@ -178,16 +171,11 @@ def render(dbc_path: Path = DBC) -> str:
     )
     w("|---|---|---|---|---|---|---|")
     tot_nom = tot_worst = 0.0
-    for m in messages:
-        if not m.cycle_time:
-            continue
-        rate = 1000.0 / float(m.cycle_time)
-        nom = rate * frame_bits_nominal(m.length)
-        worst = rate * frame_bits_worst_case(m.length)
+    for name, (rate, nom, worst) in wire.periodic_bits_per_s().items():
         tot_nom += nom
         tot_worst += worst
         w(
-            f"| {m.name} | {_num(m.cycle_time)} ms | {_num(rate)} | {_num(nom)} | {_num(worst)} "
+            f"| {name} | {_num(1000.0 / rate)} ms | {_num(rate)} | {_num(nom)} | {_num(worst)} "
             f"| {100 * nom / BIT_RATE_BPS:.2f} % | {100 * worst / BIT_RATE_BPS:.2f} % |"
         )
     w(

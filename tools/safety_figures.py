@@ -8,7 +8,7 @@ Usage::
 The module is also the harness the fault tests use (``tests/test_faults.py``,
 ``tests/test_supervisor.py``, ``tests/test_safety_properties.py``): :class:`Rig` drives
 :class:`orthosis.NodeCore` cycle by cycle with the frames of a simulated sit-to-stand (the
-``cop-step`` scenario's sensor samples, encoded with ``orthosis._core.wire_encode``), feeds the
+``cop-step`` scenario's sensor samples, encoded with ``orthosis.wire.sample_frames``), feeds the
 drive feedback back (the drive applies the last command exactly: ``MotorTorque`` = the previous
 command), and lets a test change, drop or add frames per cycle. Every figure here is measured
 by running the node, never written down by hand; ``tests/test_safety_doc.py``-style checks in
@@ -88,33 +88,23 @@ def scenario_run(name: str = "cop-step") -> tuple[np.ndarray, Any, np.ndarray, n
 def encoder_frame(
     ankle_rad: float, knee_rad: float, counter: int, faults: tuple[int, int] = (0, 0)
 ) -> bytes:
-    """Encode a JointEncoder frame (angles in rad)."""
-    return _core.wire_encode(
-        "JointEncoder",
-        {
-            "AnkleAngle": ankle_rad,
-            "KneeFlexion": knee_rad,
-            "AnkleEncoderFault": faults[0],
-            "KneeEncoderFault": faults[1],
-        },
-        counter % 15,
-    )
+    """Encode a JointEncoder frame (angles in rad), the ``counter``-th, through the sample encoder.
+
+    The insole frame of the same sample (with zero forces) is not used.
+    """
+    sample = (ankle_rad, knee_rad, 0.0, 0.0, 0.0, 0.0)
+    valid = (not faults[0], not faults[1], True)
+    return wire.sample_frames(sample, wire.alive_counter(counter), valid)[0][1]
 
 
 def insole_frame(forces_n: Iterable[float], counter: int, fault: int = 0) -> bytes:
-    """Encode an Insole frame from ``[toe_n, heel_n, toe_shear, heel_shear]`` (N)."""
-    tn, hn, ts, hs = (float(x) for x in forces_n)
-    return _core.wire_encode(
-        "Insole",
-        {
-            "ToeNormalForce": tn,
-            "HeelNormalForce": hn,
-            "ToeShearForce": ts,
-            "HeelShearForce": hs,
-            "InsoleFault": fault,
-        },
-        counter % 15,
-    )
+    """Encode an Insole frame from ``[toe_n, heel_n, toe_shear, heel_shear]`` (N), the
+    ``counter``-th, through the sample encoder.
+
+    The encoder frame of the same sample (with zero angles) is not used.
+    """
+    sample = (0.0, 0.0, *(float(x) for x in forces_n))
+    return wire.sample_frames(sample, wire.alive_counter(counter), (True, True, not fault))[1][1]
 
 
 def drive_frame(motor_nm: float, counter: int, state: int = 1, last_command: int = 15) -> bytes:
@@ -122,19 +112,19 @@ def drive_frame(motor_nm: float, counter: int, state: int = 1, last_command: int
     return _core.wire_encode(
         "DriveFeedback",
         {"DriveState": state, "MotorTorque": motor_nm, "LastCommandCounter": last_command},
-        counter % 15,
+        wire.alive_counter(counter),
     )
 
 
 def estop_frame(counter: int = 0) -> Frame:
     """Build an EStop frame (source BUTTON)."""
-    return ESTOP, _core.wire_encode("EStop", {"EStopSource": 0}, counter % 15)
+    return ESTOP, _core.wire_encode("EStop", {"EStopSource": 0}, wire.alive_counter(counter))
 
 
 def limit_frame(limit_nm: float, counter: int = 0) -> Frame:
     """Build a TorqueLimitRequest frame."""
     return LIMIT, _core.wire_encode(
-        "TorqueLimitRequest", {"TorqueLimitRequested": limit_nm}, counter % 15
+        "TorqueLimitRequest", {"TorqueLimitRequested": limit_nm}, wire.alive_counter(counter)
     )
 
 
@@ -143,13 +133,13 @@ def re_enable_frame(request_id: int, counter: int = 0, key: int | None = None) -
     good = _core.wire_encode(
         "ReEnableRequest",
         {"ReEnableKey": _core.WIRE_RE_ENABLE_KEY, "ReEnableRequestId": request_id},
-        counter % 15,
+        wire.alive_counter(counter),
     )
     if key is None or key == _core.WIRE_RE_ENABLE_KEY:
         return RE_ENABLE, good
     data = bytearray(good)
     data[2:6] = int(key).to_bytes(4, "little")
-    return RE_ENABLE, _core.wire_protect(RE_ENABLE, counter % 15, bytes(data))
+    return RE_ENABLE, _core.wire_protect(RE_ENABLE, wire.alive_counter(counter), bytes(data))
 
 
 def flip_bits(data: bytes, bits: Iterable[int]) -> bytes:
@@ -226,11 +216,10 @@ class Rig:
         return int(self.samples.shape[0])
 
     def genuine(self, n: int) -> list[Frame]:
-        """Build the frames the sensors and the drive send for cycle ``n`` (counters ``n % 15``)."""
-        a, k, tn, hn, ts, hs = self.samples[min(n, self.cycles - 1)]
+        """Build the frames the sensors and the drive send for cycle ``n`` (each its ``n``-th)."""
+        sample = self.samples[min(n, self.cycles - 1)]
         return [
-            (ENC, encoder_frame(a, k, n)),
-            (INS, insole_frame((tn, hn, ts, hs), n)),
+            *wire.sample_frames(sample, wire.alive_counter(n)),
             (DRV, drive_frame(self.command_nm, n, last_command=self.command_counter)),
         ]
 
@@ -563,7 +552,7 @@ def figures() -> dict[str, Any]:
     f["drive_silence_mid_rise"] = reaction({}, silence(DRV, MID_RISE), MID_RISE)
     f["insole_silence_seated"] = reaction({}, silence(INS, SEATED), SEATED)
     f["insole_silence_standing"] = reaction({}, silence(INS, STANDING), STANDING, cycles=400)
-    frozen = (MID_RISE - 1) % 15
+    frozen = wire.alive_counter(MID_RISE - 1)
     f["encoder_stuck_counter"] = reaction(
         {}, replace(ENC, MID_RISE, lambda n, d: _core.wire_protect(ENC, frozen, d)), MID_RISE
     )

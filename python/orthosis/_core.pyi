@@ -12,6 +12,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 __all__ = [
+    "WIRE_BIT_RATE_BPS",
     "WIRE_PROTOCOL_VERSION",
     "WIRE_RE_ENABLE_KEY",
     "BodyParams",
@@ -27,10 +28,15 @@ __all__ = [
     "NodeCore",
     "Svf",
     "__version__",
+    "wire_alive_counter",
     "wire_crc8",
     "wire_decode",
     "wire_e2e_crc",
     "wire_encode",
+    "wire_encode_sample",
+    "wire_frame_bits_nominal",
+    "wire_frame_bits_worst_case",
+    "wire_frame_id",
     "wire_frame_name",
     "wire_frames",
     "wire_protect",
@@ -393,6 +399,7 @@ class NodeCore:
 # The CAN wire contract (python/orthosis/data/orthosis.dbc; docs/frames.md). Signal dicts use the
 # DBC names; physical values in rad, N, N m; table signals as raw ints (or labels).
 
+WIRE_BIT_RATE_BPS: int
 WIRE_PROTOCOL_VERSION: int
 WIRE_RE_ENABLE_KEY: int
 
@@ -409,6 +416,16 @@ def wire_encode(
 def wire_decode(
     can_id: int, data: bytes | bytearray, choices: bool = False
 ) -> dict[str, float | int | str]: ...
+def wire_encode_sample(
+    sample: ArrayLike,
+    counter: int,
+    valid: tuple[bool, bool, bool] = (True, True, True),
+    strict: bool = False,
+) -> list[tuple[int, bytes]]: ...
+def wire_alive_counter(n: int) -> int: ...
+def wire_frame_bits_nominal(data_len: int = 8) -> int: ...
+def wire_frame_bits_worst_case(data_len: int = 8) -> int: ...
+def wire_frame_id(name: str) -> int: ...
 def wire_frame_name(can_id: int) -> str: ...
 
 @final
@@ -422,5 +439,5 @@ class E2eState:
     def last_counter(self) -> int | None: ...
     @property
     def stats(self) -> dict[str, int]: ...
-    def reset(self) -> Self: ...
+    def reset(self) -> None: ...
     def check(self, data_id: int, data: bytes | bytearray) -> dict[str, int | str]: ...

@@ -1,10 +1,13 @@
-"""The CAN wire contract from Python: the DBC shipped in the package, loaded with cantools.
+"""The CAN wire contract from Python: the core's codec and constants, and the DBC for cantools.
 
 The DBC (``orthosis/data/orthosis.dbc``) is the contract between the plant, the estimator node
 and the drive: frame names, IDs, scaling, units, plausible ranges, cycle times and value tables
-(DESIGN.md section 7; the tables are in ``docs/frames.md``). Nothing outside it hard-codes a
-frame ID: look IDs up here by name. The Rust core mirrors the same constants (a test keeps them
-equal); its codec is reached through ``orthosis._core.wire_*`` and ``orthosis._core.E2eState``.
+(DESIGN.md section 7; the tables are in ``docs/frames.md``). The Rust core's frame code is
+generated from it (``tools/gen_wire.py``), and everything here comes from the core
+(``orthosis._core.wire_*``): the IDs, the cycle times, the bit timing, the alive counter and the
+one encoder of a sample into its frames. Nothing outside it hard-codes a frame ID: look IDs up
+here by name. :func:`load_database` gives the DBC through cantools, an implementation
+independent of the core (the tests check one against the other).
 
 Examples
 --------
@@ -19,15 +22,19 @@ from __future__ import annotations
 
 import functools
 import hashlib
+from collections.abc import Sequence
 from importlib import resources
 from pathlib import Path
 from typing import TYPE_CHECKING, cast
+
+from orthosis import _core
 
 if TYPE_CHECKING:
     from cantools.database.can import Database, Message
 
 __all__ = [
     "BIT_RATE_BPS",
+    "alive_counter",
     "bus_load_pct",
     "cyclic_frames",
     "dbc_path",
@@ -38,10 +45,12 @@ __all__ = [
     "frame_name",
     "load_database",
     "message",
+    "periodic_bits_per_s",
+    "sample_frames",
 ]
 
-#: Nominal bit rate of the bus (bit/s), as the DBC's ``Baudrate`` attribute says.
-BIT_RATE_BPS = 1_000_000
+#: Nominal bit rate of the bus (bit/s): the DBC's ``Baudrate`` attribute, from the core.
+BIT_RATE_BPS: int = _core.WIRE_BIT_RATE_BPS
 
 
 def dbc_path() -> Path:
@@ -122,8 +131,13 @@ def frame_id(name: str) -> int:
     -------
     int
         11-bit CAN ID (also the frame's E2E data ID).
+
+    Raises
+    ------
+    orthosis.errors.FrameError
+        If no frame of the contract has that name.
     """
-    return int(message(name).frame_id)
+    return _core.wire_frame_id(name)
 
 
 def frame_name(can_id: int) -> str:
@@ -137,8 +151,13 @@ def frame_name(can_id: int) -> str:
     Returns
     -------
     str
+
+    Raises
+    ------
+    orthosis.errors.FrameError
+        If no frame of the contract has that ID.
     """
-    return str(message(can_id).name)
+    return _core.wire_frame_name(can_id)
 
 
 def cyclic_frames() -> dict[str, float]:
@@ -150,14 +169,12 @@ def cyclic_frames() -> dict[str, float]:
         Frame name -> cycle time (ms), in ID order.
     """
     return {
-        m.name: float(m.cycle_time)
-        for m in sorted(load_database().messages, key=lambda m: m.frame_id)
-        if m.cycle_time
+        f["name"]: float(f["cycle_time_ms"]) for f in _core.wire_frames() if f["cycle_time_ms"]
     }
 
 
 def frame_bits_nominal(data_len: int = 8) -> int:
-    """Bits of a classic base-format (11-bit ID) data frame without stuff bits.
+    """Bits of a classic base-format (11-bit ID) data frame without stuff bits (the core's).
 
     SOF, ID, RTR, IDE, r0 and DLC (19 bits), the data, the CRC with its delimiter (16), the ACK
     slot and delimiter (2), end of frame (7) and the intermission (3): 111 bits for 8 bytes.
@@ -165,18 +182,18 @@ def frame_bits_nominal(data_len: int = 8) -> int:
     Parameters
     ----------
     data_len : int
-        Data bytes, 0..8.
+        Data bytes, 0..255.
 
     Returns
     -------
     int
         Bits on the wire.
     """
-    return 19 + 8 * data_len + 16 + 2 + 7 + 3
+    return _core.wire_frame_bits_nominal(data_len)
 
 
 def frame_bits_worst_case(data_len: int = 8) -> int:
-    """Bits of the same frame with worst-case bit stuffing: 135 for 8 bytes.
+    """Bits of the same frame with worst-case bit stuffing: 135 for 8 bytes (the core's).
 
     A stuff bit may follow every four bits of the stuffed region (SOF to the end of the CRC
     sequence, ``34 + 8 n`` bits), adding ``floor((34 + 8 n - 1) / 4)`` bits.
@@ -184,14 +201,34 @@ def frame_bits_worst_case(data_len: int = 8) -> int:
     Parameters
     ----------
     data_len : int
-        Data bytes, 0..8.
+        Data bytes, 0..255.
 
     Returns
     -------
     int
         Bits on the wire.
     """
-    return frame_bits_nominal(data_len) + (34 + 8 * data_len - 1) // 4
+    return _core.wire_frame_bits_worst_case(data_len)
+
+
+def periodic_bits_per_s() -> dict[str, tuple[float, float, float]]:
+    """Bus occupancy of each periodic frame of the DBC (the event frames are not counted).
+
+    Returns
+    -------
+    dict
+        Frame name -> ``(frames/s, bits/s nominal, bits/s worst case)``, in ID order.
+    """
+    out = {}
+    for f in _core.wire_frames():
+        if f["cycle_time_ms"]:
+            rate_hz = 1000.0 / float(f["cycle_time_ms"])
+            out[f["name"]] = (
+                rate_hz,
+                rate_hz * frame_bits_nominal(f["dlc"]),
+                rate_hz * frame_bits_worst_case(f["dlc"]),
+            )
+    return out
 
 
 def bus_load_pct(bit_rate_bps: float = BIT_RATE_BPS) -> dict[str, float]:
@@ -200,7 +237,7 @@ def bus_load_pct(bit_rate_bps: float = BIT_RATE_BPS) -> dict[str, float]:
     Parameters
     ----------
     bit_rate_bps : float
-        Bus bit rate (bit/s), default 1 Mbit/s.
+        Bus bit rate (bit/s), default the DBC's.
 
     Returns
     -------
@@ -208,15 +245,57 @@ def bus_load_pct(bit_rate_bps: float = BIT_RATE_BPS) -> dict[str, float]:
         ``{"nominal": %, "worst_case": %}``: the share of the bus the periodic frames occupy,
         without and with worst-case stuffing.
     """
-    db = load_database()
-    nominal = worst = 0.0
-    for m in db.messages:
-        if not m.cycle_time:
-            continue
-        rate_hz = 1000.0 / float(m.cycle_time)
-        nominal += rate_hz * frame_bits_nominal(m.length)
-        worst += rate_hz * frame_bits_worst_case(m.length)
+    rows = periodic_bits_per_s().values()
     return {
-        "nominal": 100.0 * nominal / bit_rate_bps,
-        "worst_case": 100.0 * worst / bit_rate_bps,
+        "nominal": 100.0 * sum(r[1] for r in rows) / bit_rate_bps,
+        "worst_case": 100.0 * sum(r[2] for r in rows) / bit_rate_bps,
     }
+
+
+def alive_counter(n: int) -> int:
+    """Alive counter of a sender's frame number ``n`` (0 for the first): ``n`` steps from 0.
+
+    Parameters
+    ----------
+    n : int
+        Frames the sender sent before this one (>= 0).
+
+    Returns
+    -------
+    int
+        0..14 (the core's :class:`AliveCounter` stepping, 14 wraps to 0).
+    """
+    return _core.wire_alive_counter(n)
+
+
+def sample_frames(
+    sample: Sequence[float],
+    counter: int,
+    valid: tuple[bool, bool, bool] = (True, True, True),
+    strict: bool = False,
+) -> list[tuple[int, bytes]]:
+    """Encode one sample into the sensor frames that carry it (the core's one mapping).
+
+    Parameters
+    ----------
+    sample : sequence of 6 float
+        ``[ankle, knee_flexion, toe_normal, heel_normal, toe_shear, heel_shear]`` (rad, rad, N,
+        N, N, N): a row of :meth:`orthosis.Estimator.run`'s input.
+    counter : int
+        Alive counter of both frames, 0..14 (see :func:`alive_counter`).
+    valid : tuple of 3 bool
+        ``(ankle, knee, insole)``: an invalid input goes out with its sensor's fault flag set.
+    strict : bool
+        Raise instead of clamping a value outside its DBC range.
+
+    Returns
+    -------
+    list of (int, bytes)
+        ``[(JointEncoder ID, data), (Insole ID, data)]``.
+
+    Raises
+    ------
+    orthosis.errors.FrameError
+        For a non-finite value, a counter outside 0..14, or (``strict``) a value out of range.
+    """
+    return _core.wire_encode_sample([float(x) for x in sample], counter, valid, strict)

@@ -1,6 +1,7 @@
-//! Tests of the wire contract (`orthosis_estimator::wire`): the Rust constants against the DBC
-//! text, the CRC check value, pinned frame vectors, the E2E receiver, decoder errors, and
-//! property tests of the codec (round trips within half an LSB; arbitrary bytes never panic).
+//! Tests of the wire contract (`orthosis_estimator::wire`): the soundness of the layouts
+//! generated from the DBC, the CRC check value, pinned frame vectors, the E2E receiver, decoder
+//! errors, the sample encoder, and property tests of the codec (round trips within half an LSB;
+//! arbitrary bytes never panic).
 //!
 //! The pinned vectors were produced independently of this crate: cantools encoding the DBC plus a
 //! bitwise pure-Python CRC-8/SAE-J1850 (`tests/test_wire.py` holds the same bytes and checks them
@@ -8,242 +9,23 @@
 //! `cantools.database.load_file(dbc).get_message_by_name(NAME).encode({..., "CRC": 0,
 //! "AliveCounter": c})` and put the CRC over `[id & 0xFF, id >> 8] + data[1:]` into byte 0.
 
-use std::collections::BTreeMap;
-
 use orthosis_estimator::wire::{
     self, crc8_sae_j1850, decode_any, e2e_crc, protect, AliveCounter, CommandMode, DecodeError,
     DriveFeedback, DriveState, E2eError, E2eState, E2eStatus, EStop, EStopSource, EncodeError,
     EstimatorState, EstimatorStatus, FaultCode, Frame, FrameSpec, Insole, JointEncoder,
-    KneeTorqueCommand, ReEnableRequest, SignalSpec, TorqueLimitRequest, TorqueSource, WireFrame,
-    FRAMES, FRAME_LEN,
+    KneeTorqueCommand, ReEnableRequest, SampleFrames, SignalSpec, TorqueLimitRequest, TorqueSource,
+    WireFrame, FRAMES, FRAME_LEN,
 };
 use proptest::prelude::*;
-
-const DBC: &str = include_str!(concat!(
-    env!("CARGO_MANIFEST_DIR"),
-    "/../../python/orthosis/data/orthosis.dbc"
-));
 
 fn counter(raw: u8) -> AliveCounter {
     AliveCounter::new(raw).unwrap()
 }
 
 // ---------------------------------------------------------------------------------------------
-// A small DBC reader (the subset the contract uses)
+// The generated descriptions (generated from the DBC by tools/gen_wire.py; tests/test_wire.py
+// compares them with cantools' reading of the DBC)
 // ---------------------------------------------------------------------------------------------
-
-#[derive(Debug)]
-struct DbcSignal {
-    name: String,
-    start: u8,
-    len: u8,
-    intel: bool,
-    signed: bool,
-    factor: f64,
-    offset: f64,
-    min: f64,
-    max: f64,
-    unit: String,
-}
-
-#[derive(Debug)]
-struct DbcFrame {
-    id: u32,
-    name: String,
-    dlc: u8,
-    sender: String,
-    signals: Vec<DbcSignal>,
-    cycle_ms: u16,
-    choices: BTreeMap<String, Vec<(i64, String)>>,
-}
-
-fn parse_signal(line: &str) -> DbcSignal {
-    // SG_ Name : start|len@1+ (factor,offset) [min|max] "unit" receivers
-    let rest = line.trim().strip_prefix("SG_ ").unwrap();
-    let (name, rest) = rest.split_once(" : ").unwrap();
-    let (layout, rest) = rest.trim().split_once(' ').unwrap();
-    let (start, rest_layout) = layout.split_once('|').unwrap();
-    let (len, order_sign) = rest_layout.split_once('@').unwrap();
-    let mut os = order_sign.chars();
-    let intel = os.next().unwrap() == '1';
-    let signed = os.next().unwrap() == '-';
-    let (scaling, rest) = rest.trim().split_once(' ').unwrap();
-    let (factor, offset) = scaling
-        .trim_start_matches('(')
-        .trim_end_matches(')')
-        .split_once(',')
-        .unwrap();
-    let (range, rest) = rest.trim().split_once(' ').unwrap();
-    let (min, max) = range
-        .trim_start_matches('[')
-        .trim_end_matches(']')
-        .split_once('|')
-        .unwrap();
-    let unit = rest
-        .trim()
-        .strip_prefix('"')
-        .unwrap()
-        .split('"')
-        .next()
-        .unwrap();
-    DbcSignal {
-        name: name.trim().to_string(),
-        start: start.parse().unwrap(),
-        len: len.parse().unwrap(),
-        intel,
-        signed,
-        factor: factor.parse().unwrap(),
-        offset: offset.parse().unwrap(),
-        min: min.parse().unwrap(),
-        max: max.parse().unwrap(),
-        unit: unit.to_string(),
-    }
-}
-
-fn parse_choices(rest: &str) -> Vec<(i64, String)> {
-    // 3 "A" 2 "B" ... ;
-    let mut out = Vec::new();
-    let mut rest = rest.trim().trim_end_matches(';').trim();
-    while !rest.is_empty() {
-        let (raw, after) = rest.split_once(' ').unwrap();
-        let after = after.trim().strip_prefix('"').unwrap();
-        let (label, after) = after.split_once('"').unwrap();
-        out.push((raw.parse().unwrap(), label.to_string()));
-        rest = after.trim();
-    }
-    out.sort();
-    out
-}
-
-fn parse_dbc(text: &str) -> BTreeMap<u32, DbcFrame> {
-    let mut frames: BTreeMap<u32, DbcFrame> = BTreeMap::new();
-    let mut current: Option<u32> = None;
-    for line in text.lines() {
-        if let Some(rest) = line.strip_prefix("BO_ ") {
-            let (id, rest) = rest.split_once(' ').unwrap();
-            let (name, rest) = rest.split_once(':').unwrap();
-            let mut parts = rest.split_whitespace();
-            let id: u32 = id.parse().unwrap();
-            frames.insert(
-                id,
-                DbcFrame {
-                    id,
-                    name: name.to_string(),
-                    dlc: parts.next().unwrap().parse().unwrap(),
-                    sender: parts.next().unwrap().to_string(),
-                    signals: Vec::new(),
-                    cycle_ms: 0,
-                    choices: BTreeMap::new(),
-                },
-            );
-            current = Some(id);
-        } else if line.trim_start().starts_with("SG_ ") {
-            let id = current.expect("SG_ outside BO_");
-            frames
-                .get_mut(&id)
-                .unwrap()
-                .signals
-                .push(parse_signal(line));
-        } else if let Some(rest) = line.strip_prefix("BA_ \"GenMsgCycleTime\" BO_ ") {
-            current = None;
-            let mut parts = rest.trim_end_matches(';').split_whitespace();
-            let id: u32 = parts.next().unwrap().parse().unwrap();
-            let ms: u16 = parts.next().unwrap().parse().unwrap();
-            frames.get_mut(&id).unwrap().cycle_ms = ms;
-        } else if let Some(rest) = line.strip_prefix("VAL_ ") {
-            current = None;
-            let (id, rest) = rest.split_once(' ').unwrap();
-            let (signal, rest) = rest.split_once(' ').unwrap();
-            let id: u32 = id.parse().unwrap();
-            frames
-                .get_mut(&id)
-                .unwrap()
-                .choices
-                .insert(signal.to_string(), parse_choices(rest));
-        } else if line.trim().is_empty() {
-            current = None;
-        }
-    }
-    frames
-}
-
-// ---------------------------------------------------------------------------------------------
-// The constants against the DBC
-// ---------------------------------------------------------------------------------------------
-
-#[test]
-fn every_constant_matches_the_dbc() {
-    let dbc = parse_dbc(DBC);
-    let rust_ids: Vec<u32> = FRAMES.iter().map(|f| u32::from(f.id)).collect();
-    let dbc_ids: Vec<u32> = dbc.keys().copied().collect();
-    assert_eq!(rust_ids, dbc_ids, "frame IDs (and their priority order)");
-    for spec in FRAMES {
-        let d = &dbc[&u32::from(spec.id)];
-        assert_eq!(d.id, u32::from(spec.id));
-        assert!(d.id <= 0x7FF, "{}: 11-bit ID", spec.name);
-        assert_eq!(d.name, spec.name);
-        assert_eq!(d.dlc, spec.dlc, "{}", spec.name);
-        assert_eq!(d.dlc, wire::DLC, "{}", spec.name);
-        assert_eq!(d.sender, spec.sender, "{}", spec.name);
-        assert_eq!(
-            d.cycle_ms, spec.cycle_time_ms,
-            "{}: GenMsgCycleTime",
-            spec.name
-        );
-        assert_eq!(
-            d.signals.len(),
-            spec.signals.len(),
-            "{}: signal count",
-            spec.name
-        );
-        for (ds, rs) in d.signals.iter().zip(spec.signals) {
-            let what = format!("{}.{}", spec.name, rs.name);
-            assert_eq!(ds.name, rs.name, "{what}");
-            assert!(ds.intel, "{what}: Intel byte order");
-            assert_eq!(ds.start, rs.start_bit, "{what}: start bit");
-            assert_eq!(ds.len, rs.bit_len, "{what}: length");
-            assert_eq!(ds.signed, rs.signed, "{what}: sign");
-            assert_eq!(ds.factor, rs.factor, "{what}: factor");
-            assert_eq!(ds.offset, rs.offset, "{what}: offset");
-            assert_eq!(ds.min, rs.min, "{what}: minimum");
-            assert_eq!(ds.max, rs.max, "{what}: maximum");
-            assert_eq!(ds.unit, rs.unit, "{what}: unit");
-            // The raw limits are the DBC limits on the raw grid.
-            let lsb = rs.factor.abs();
-            assert!(
-                (rs.physical(rs.raw_min) - rs.min).abs() < 1e-6 * lsb,
-                "{what}: raw_min"
-            );
-            assert!(
-                (rs.physical(rs.raw_max) - rs.max).abs() < 1e-6 * lsb,
-                "{what}: raw_max"
-            );
-            let (lo, hi) = if rs.signed {
-                (-(1i64 << (rs.bit_len - 1)), (1i64 << (rs.bit_len - 1)) - 1)
-            } else {
-                (0, (1i64 << rs.bit_len) - 1)
-            };
-            assert!(
-                lo <= rs.raw_min && rs.raw_max <= hi,
-                "{what}: range fits the bits"
-            );
-            let dbc_choices = d.choices.get(rs.name).cloned().unwrap_or_default();
-            let rust_choices: Vec<(i64, String)> = rs
-                .choices
-                .iter()
-                .map(|(r, l)| (*r, l.to_string()))
-                .collect();
-            assert_eq!(dbc_choices, rust_choices, "{what}: value table");
-        }
-        for name in d.choices.keys() {
-            assert!(
-                spec.signal(name).is_some(),
-                "{}: VAL_ of unknown {name}",
-                spec.name
-            );
-        }
-    }
-}
 
 #[test]
 fn layouts_are_sound() {
@@ -266,8 +48,36 @@ fn layouts_are_sound() {
             assert_eq!(used & bits, 0, "{}.{} overlaps", spec.name, s.name);
             used |= bits;
             assert!(s.min <= s.max && s.raw_min <= s.raw_max, "{}", s.name);
+            // The raw limits are the DBC limits on the raw grid, and fit the bits.
+            let lsb = s.factor.abs();
+            assert!(
+                (s.physical(s.raw_min) - s.min).abs() < 1e-6 * lsb,
+                "{}",
+                s.name
+            );
+            assert!(
+                (s.physical(s.raw_max) - s.max).abs() < 1e-6 * lsb,
+                "{}",
+                s.name
+            );
+            let (lo, hi) = if s.signed {
+                (-(1i64 << (s.bit_len - 1)), (1i64 << (s.bit_len - 1)) - 1)
+            } else {
+                (0, (1i64 << s.bit_len) - 1)
+            };
+            assert!(lo <= s.raw_min && s.raw_max <= hi, "{}: range fits", s.name);
         }
+        assert_eq!(spec.dlc, wire::DLC, "{}", spec.name);
+        assert!(spec.id <= 0x7FF, "{}: 11-bit ID", spec.name);
     }
+    // In ID (priority) order, each found by its ID and its name.
+    assert!(FRAMES.windows(2).all(|w| w[0].id < w[1].id));
+    for spec in FRAMES {
+        assert_eq!(wire::frame_spec(u32::from(spec.id)), Some(spec));
+        assert_eq!(wire::frame_spec_by_name(spec.name), Some(spec));
+    }
+    assert_eq!(wire::frame_spec(0x7FF), None);
+    assert_eq!(wire::frame_spec_by_name("Nope"), None);
 }
 
 #[test]
@@ -714,6 +524,45 @@ fn e2e_detects_masquerade_corruption_length_and_the_invalid_counter() {
 }
 
 #[test]
+fn the_nth_counter_is_n_steps_from_zero() {
+    let mut c = AliveCounter::ZERO;
+    for n in 0..100u64 {
+        assert_eq!(AliveCounter::nth(n), c, "frame {n}");
+        c = c.next();
+    }
+    assert_eq!(AliveCounter::nth(u64::MAX).get(), (u64::MAX % 15) as u8);
+}
+
+#[test]
+fn e2e_names() {
+    let kinds = [
+        (E2eError::Length { len: 3 }, "LENGTH"),
+        (
+            E2eError::Crc {
+                computed: 1,
+                received: 2,
+            },
+            "CRC",
+        ),
+        (E2eError::InvalidCounter, "INVALID_COUNTER"),
+        (E2eError::Repeated { counter: 4 }, "REPEATED"),
+        (E2eError::WrongSequence { delta: 9 }, "WRONG_SEQUENCE"),
+    ];
+    for (e, kind) in kinds {
+        assert_eq!(e.kind(), kind);
+    }
+    let labels = [
+        (E2eStatus::Initial, "INITIAL"),
+        (E2eStatus::Ok, "OK"),
+        (E2eStatus::OkSomeLost, "OK_SOME_LOST"),
+        (E2eStatus::Resync, "RESYNC"),
+    ];
+    for (s, label) in labels {
+        assert_eq!(s.label(), label);
+    }
+}
+
+#[test]
 fn protect_keeps_the_high_nibble() {
     let mut frame = [0u8, 0xA0, 1, 2, 3, 4, 5, 6];
     protect(0x200, counter(9), &mut frame);
@@ -947,6 +796,67 @@ fn generic_values_round_trip_every_frame() {
         Frame::from_values(0x7FF, &[]),
         Err(EncodeError::UnknownId { id: 0x7FF })
     );
+}
+
+#[test]
+fn a_sample_goes_out_as_its_encoder_and_insole_frames() {
+    use orthosis_estimator::grf::InsoleForces;
+    use orthosis_estimator::{InputValidity, Sample};
+    let mut sample = Sample {
+        time_us: 7_000,
+        ankle_angle_rad: 1.7453292,
+        knee_flexion_rad: 1.6580628,
+        insole: InsoleForces {
+            toe_normal_n: -905.5,
+            heel_normal_n: 1467.25,
+            toe_shear_n: 111.75,
+            heel_shear_n: -177.0,
+        },
+        valid: InputValidity {
+            ankle: true,
+            knee: true,
+            insole: true,
+        },
+    };
+    // The pinned vectors above (the counters differ: both frames carry the one given).
+    let [enc, ins] = SampleFrames::new(&sample).encode(counter(1)).unwrap();
+    assert_eq!(enc.data, [0x3C, 0x01, 0x76, 0x28, 0x85, 0xAA, 0xA5, 0xA4]);
+    let ins_frame = Insole::decode(0x110, 8, &ins.data).unwrap();
+    assert_eq!(
+        ins_frame,
+        Insole {
+            fault: false,
+            toe_normal_n: -905.5,
+            heel_normal_n: 1467.25,
+            toe_shear_n: 111.75,
+            heel_shear_n: -177.0,
+        }
+    );
+    assert_eq!(ins.data[1] & 0x0F, 1);
+    // Invalid inputs set their sensor's fault flag and keep the value.
+    sample.valid = InputValidity {
+        ankle: false,
+        knee: true,
+        insole: false,
+    };
+    let frames = SampleFrames::new(&sample);
+    assert!(frames.encoder.ankle_fault && !frames.encoder.knee_fault && frames.insole.fault);
+    let [enc, ins] = frames.encode(counter(14)).unwrap();
+    let e = JointEncoder::decode(0x100, 8, &enc.data).unwrap();
+    assert!(e.ankle_fault && !e.knee_fault);
+    assert!((e.ankle_angle_rad - 1.7453292).abs() < 1e-7);
+    assert!(Insole::decode(0x110, 8, &ins.data).unwrap().fault);
+    // A non-finite value is an error, a value out of range is clamped and reported.
+    sample.knee_flexion_rad = f64::NAN;
+    assert_eq!(
+        SampleFrames::new(&sample).encode(counter(0)),
+        Err(EncodeError::NonFinite {
+            signal: "KneeFlexion"
+        })
+    );
+    sample.knee_flexion_rad = 9.0;
+    let [enc, _] = SampleFrames::new(&sample).encode(counter(0)).unwrap();
+    assert_eq!(enc.first_saturated, Some("KneeFlexion"));
 }
 
 #[test]

@@ -1,13 +1,17 @@
-//! The wire contract (`orthosis_estimator::wire`): CRC, E2E protection and check, and the
-//! encode/decode of every frame with signals as dicts named exactly as in the DBC. Every failure
+//! The wire contract (`orthosis_estimator::wire`): CRC, E2E protection and check, the
+//! encode/decode of every frame with signals as dicts named exactly as in the DBC, the one
+//! encoder of a sample into its frames, the alive counter and the bit timing. Every failure
 //! raises `orthosis.errors.FrameError`.
 
 use std::borrow::Cow;
 
+use orthosis_estimator::grf::InsoleForces;
 use orthosis_estimator::wire::{
-    self, crc8_sae_j1850, decode_any, e2e_crc, frame_spec, frame_spec_by_name, AliveCounter,
-    E2eError, E2eState, E2eStatus, Frame, FrameSpec, SignalSpec, FRAMES, FRAME_LEN,
+    self, crc8_sae_j1850, decode_any, e2e_crc, frame_bits_nominal, frame_bits_worst_case,
+    frame_spec, frame_spec_by_name, AliveCounter, E2eState, Encoded, Frame, FrameSpec,
+    SampleFrames, SignalSpec, FRAMES, FRAME_LEN, INSOLE_ID, JOINT_ENCODER_ID,
 };
+use orthosis_estimator::{InputValidity, Sample};
 use pyo3::prelude::*;
 use pyo3::types::{PyBytes, PyDict, PyList, PyString};
 
@@ -23,25 +27,6 @@ fn frame_error_kind(py: Python<'_>, kind: &str, msg: impl Into<String>) -> PyErr
     // Best effort: the message alone is still a complete report.
     let _ = err.value(py).setattr("kind", kind);
     err
-}
-
-fn e2e_kind(e: &E2eError) -> &'static str {
-    match e {
-        E2eError::Length { .. } => "LENGTH",
-        E2eError::Crc { .. } => "CRC",
-        E2eError::InvalidCounter => "INVALID_COUNTER",
-        E2eError::Repeated { .. } => "REPEATED",
-        E2eError::WrongSequence { .. } => "WRONG_SEQUENCE",
-    }
-}
-
-fn status_name(s: E2eStatus) -> &'static str {
-    match s {
-        E2eStatus::Initial => "INITIAL",
-        E2eStatus::Ok => "OK",
-        E2eStatus::OkSomeLost => "OK_SOME_LOST",
-        E2eStatus::Resync => "RESYNC",
-    }
 }
 
 fn data_id(py: Python<'_>, id: u32) -> PyResult<u16> {
@@ -212,18 +197,96 @@ fn wire_encode<'py>(
     let enc = frame
         .encode(counter)
         .map_err(|e| frame_error(py, format!("{}: {e}", spec.name)))?;
+    encoded_bytes(py, spec.name, &enc, strict)
+}
+
+/// The data of an encoded frame; with `strict`, a clamped value is an error.
+fn encoded_bytes<'py>(
+    py: Python<'py>,
+    frame: &str,
+    enc: &Encoded,
+    strict: bool,
+) -> PyResult<Bound<'py, PyBytes>> {
     if strict {
         if let Some(name) = enc.first_saturated {
             return Err(frame_error(
                 py,
                 format!(
-                    "{}: {} signal(s) outside the DBC range, first {name}",
-                    spec.name, enc.saturated
+                    "{frame}: {} signal(s) outside the DBC range, first {name}",
+                    enc.saturated
                 ),
             ));
         }
     }
     Ok(PyBytes::new(py, &enc.data))
+}
+
+/// Encodes one sample into the frames that carry it: ``[(JointEncoder ID, data), (Insole ID,
+/// data)]``, both with alive counter `counter`.
+///
+/// `sample` is ``[ankle, knee_flexion, toe_normal, heel_normal, toe_shear, heel_shear]`` (rad,
+/// rad, N, N, N, N), a row of ``Estimator.run``'s input; `valid` is ``(ankle, knee, insole)``: an
+/// invalid input goes out with its sensor's fault flag set. Out-of-range values are clamped to
+/// the DBC range, or raise with `strict=True`; a non-finite value raises.
+#[pyfunction]
+#[pyo3(signature = (sample, counter, valid=(true, true, true), strict=false))]
+fn wire_encode_sample<'py>(
+    py: Python<'py>,
+    sample: [f64; 6],
+    counter: u8,
+    valid: (bool, bool, bool),
+    strict: bool,
+) -> PyResult<Vec<(u16, Bound<'py, PyBytes>)>> {
+    let [ankle, knee, toe_normal_n, heel_normal_n, toe_shear_n, heel_shear_n] = sample;
+    let (ankle_ok, knee_ok, insole_ok) = valid;
+    let frames = SampleFrames::new(&Sample {
+        time_us: 0,
+        ankle_angle_rad: ankle,
+        knee_flexion_rad: knee,
+        insole: InsoleForces {
+            toe_normal_n,
+            heel_normal_n,
+            toe_shear_n,
+            heel_shear_n,
+        },
+        valid: InputValidity {
+            ankle: ankle_ok,
+            knee: knee_ok,
+            insole: insole_ok,
+        },
+    });
+    let [enc, ins] = frames
+        .encode(self::counter(py, counter)?)
+        .map_err(|e| frame_error(py, format!("sample: {e}")))?;
+    Ok(vec![
+        (
+            JOINT_ENCODER_ID,
+            encoded_bytes(py, "JointEncoder", &enc, strict)?,
+        ),
+        (INSOLE_ID, encoded_bytes(py, "Insole", &ins, strict)?),
+    ])
+}
+
+/// The alive counter of frame number `n` (0 for the first) of a sender that starts at 0 and
+/// steps once per frame: 0, 1, ..., 14, 0, ...
+#[pyfunction]
+fn wire_alive_counter(n: u64) -> u8 {
+    AliveCounter::nth(n).get()
+}
+
+/// Bits on the bus of a classic 11-bit-ID data frame with `data_len` bytes, without stuff bits
+/// (111 for 8 bytes).
+#[pyfunction]
+#[pyo3(signature = (data_len=8))]
+fn wire_frame_bits_nominal(data_len: u8) -> u32 {
+    frame_bits_nominal(data_len)
+}
+
+/// Bits of the same frame with worst-case bit stuffing (135 for 8 bytes).
+#[pyfunction]
+#[pyo3(signature = (data_len=8))]
+fn wire_frame_bits_worst_case(data_len: u8) -> u32 {
+    frame_bits_worst_case(data_len)
 }
 
 /// Decodes one frame (without the E2E check; see `E2eState`).
@@ -260,6 +323,14 @@ fn wire_decode<'py>(
         }
     }
     Ok(d)
+}
+
+/// CAN ID of the frame called `name` in the DBC.
+#[pyfunction]
+fn wire_frame_id(py: Python<'_>, name: &str) -> PyResult<u16> {
+    frame_spec_by_name(name)
+        .map(|s| s.id)
+        .ok_or_else(|| frame_error(py, format!("no frame {name:?} in the DBC")))
 }
 
 /// DBC name of the frame with CAN ID `can_id`.
@@ -344,10 +415,10 @@ impl PyE2eState {
                 let d = PyDict::new(py);
                 d.set_item("counter", ok.counter.get())?;
                 d.set_item("lost", ok.lost)?;
-                d.set_item("status", status_name(ok.status))?;
+                d.set_item("status", ok.status.label())?;
                 Ok(d)
             }
-            Err(e) => Err(frame_error_kind(py, e2e_kind(&e), e.to_string())),
+            Err(e) => Err(frame_error_kind(py, e.kind(), e.to_string())),
         }
     }
 }
@@ -361,8 +432,14 @@ pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(wire_encode, m)?)?;
     m.add_function(wrap_pyfunction!(wire_decode, m)?)?;
     m.add_function(wrap_pyfunction!(wire_frame_name, m)?)?;
+    m.add_function(wrap_pyfunction!(wire_frame_id, m)?)?;
+    m.add_function(wrap_pyfunction!(wire_encode_sample, m)?)?;
+    m.add_function(wrap_pyfunction!(wire_alive_counter, m)?)?;
+    m.add_function(wrap_pyfunction!(wire_frame_bits_nominal, m)?)?;
+    m.add_function(wrap_pyfunction!(wire_frame_bits_worst_case, m)?)?;
     m.add_class::<PyE2eState>()?;
     m.add("WIRE_PROTOCOL_VERSION", wire::PROTOCOL_VERSION)?;
     m.add("WIRE_RE_ENABLE_KEY", wire::RE_ENABLE_KEY)?;
+    m.add("WIRE_BIT_RATE_BPS", wire::BIT_RATE_BPS)?;
     Ok(())
 }
