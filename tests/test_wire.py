@@ -466,7 +466,7 @@ def test_sample_frames_clamp_or_reject() -> None:
         wire.sample_frames([3.0, *seated[1:]], 0, strict=True)
     with pytest.raises(FrameError, match="HeelShearForce: value is not finite"):
         wire.sample_frames([*seated[:5], math.nan], 0)
-    with pytest.raises(FrameError, match="alive counter must be 0..14"):
+    with pytest.raises(FrameError, match=r"alive counter must be 0\.\.14"):
         wire.sample_frames(seated, 15)
     with pytest.raises((TypeError, ValueError)):
         wire.sample_frames(seated[:5], 0)
@@ -621,7 +621,7 @@ def sts_sensors() -> dict[str, Any]:
 
 
 def over_the_wire(samples: np.ndarray) -> np.ndarray:
-    """Every sample row through the core's sample encoder and frame decoder (strict: no clamping)."""
+    """Every sample row through the core's sample encoder and decoder (strict: no clamping)."""
     out = np.empty_like(samples)
     for n, row in enumerate(samples):
         (enc_id, enc), (ins_id, ins) = wire.sample_frames(row, wire.alive_counter(n), strict=True)
@@ -699,9 +699,7 @@ def test_bus_load() -> None:
     # Four 1 kHz frames (44.4 % / 54.0 %) plus the 100 Hz status (1.11 % / 1.35 %).
     assert load["nominal"] == pytest.approx(44.4 + 1.11)
     assert load["worst_case"] == pytest.approx(54.0 + 1.35)
-    assert wire.cyclic_frames() == {
-        m.name: float(m.cycle_time) for m in MESSAGES if m.cycle_time
-    }
+    assert wire.cyclic_frames() == {m.name: float(m.cycle_time) for m in MESSAGES if m.cycle_time}
     assert wire.periodic_bits_per_s()["EstimatorStatus"] == (100.0, 11_100.0, 13_500.0)
 
 
@@ -781,8 +779,16 @@ def test_a_new_frame_and_signal_are_one_dbc_edit(tmp_path: Path) -> None:
         ("AnkleAngle : 16|24@1+", "AnkleAngle : 13|24@1+", "overlapping"),
         ("[0.75|2.4]", "[0.75000001|2.4]", "not on the raw grid"),
         ('VAL_ 32 Mode 3 "ZERO_TORQUE"', 'VAL_ 32 Mode 3 "ZERO"', "exactly one VAL_TABLE_"),
-        ("SG_ AliveCounter : 8|4@1+ (1,0) [0|14] \"\" HMI,DRIVE", "SG_ AliveCounter : 8|4@1+ (1,0) [0|13] \"\" HMI,DRIVE", "E2E header"),
-        ('SG_ 128 LastCommandCounter "CounterEcho"', 'SG_ 128 LastCommandCounter "Echo"', "GenSigKind"),
+        (
+            'SG_ AliveCounter : 8|4@1+ (1,0) [0|14] "" HMI,DRIVE',
+            'SG_ AliveCounter : 8|4@1+ (1,0) [0|13] "" HMI,DRIVE',
+            "E2E header",
+        ),
+        (
+            'SG_ 128 LastCommandCounter "CounterEcho"',
+            'SG_ 128 LastCommandCounter "Echo"',
+            "GenSigKind",
+        ),
     ],
 )
 def test_the_generator_refuses_what_it_cannot_map(

@@ -1,4 +1,4 @@
-"""Generate the Rust frame code of the wire contract from the DBC (python/orthosis/data/orthosis.dbc).
+"""Generate the Rust frame code of the wire contract from python/orthosis/data/orthosis.dbc.
 
 Usage::
 
@@ -100,7 +100,7 @@ RUST_TYPE = re.compile(r"^[A-Z][A-Za-z0-9]*$")
 
 
 def int_lit(value: int) -> str:
-    """A decimal literal, digits grouped by three from five digits on."""
+    """Spell ``value`` as a decimal literal, digits grouped by three from five digits on."""
     sign, digits = ("-", str(-value)) if value < 0 else ("", str(value))
     if len(digits) >= 5:
         head = len(digits) % 3 or 3
@@ -110,7 +110,7 @@ def int_lit(value: int) -> str:
 
 
 def float_lit(value: float) -> str:
-    """The shortest literal that reads back as the same double (Python's repr), Rust-spelled."""
+    """Spell the shortest literal that reads back as the same double (Python's repr) for Rust."""
     text = repr(float(value))
     if "e" in text:
         mantissa, exp = text.split("e")
@@ -122,11 +122,12 @@ def float_lit(value: float) -> str:
 
 
 def str_lit(text: str) -> str:
+    """Spell ``text`` as a Rust string literal."""
     return '"' + text.replace("\\", "\\\\").replace('"', '\\"') + '"'
 
 
 def num(value: float) -> str:
-    """A number for the docs: integral values without a fraction."""
+    """Spell a number for the docs: integral values without a fraction."""
     return str(int(value)) if float(value).is_integer() else f"{value:g}"
 
 
@@ -139,7 +140,9 @@ def doc(text: str, indent: str = "", prefix: str = "///") -> list[str]:
     width = 100 - len(indent) - len(prefix) - 1
     for line in text.splitlines() or [""]:
         rest = "  " if line.startswith("* ") else ""
-        for part in textwrap.wrap(line, width, subsequent_indent=rest, break_on_hyphens=False) or [""]:
+        for part in textwrap.wrap(line, width, subsequent_indent=rest, break_on_hyphens=False) or [
+            ""
+        ]:
             out.append(f"{indent}{prefix} {part}".rstrip())
     return out
 
@@ -230,17 +233,21 @@ class Frame:
 
     @property
     def id_const(self) -> str:
+        """Name of the frame's ID constant (``JOINT_ENCODER_ID``)."""
         return f"{snake(self.name).upper()}_ID"
 
     @property
     def fields(self) -> list[Signal]:
+        """The signals that are struct fields (not the constants)."""
         return [s for s in self.signals if s.kind != "const"]
 
     @property
     def is_eq(self) -> bool:
+        """Whether the struct can derive ``Eq`` (no ``f64`` field)."""
         return all(s.kind != "f64" for s in self.fields)
 
     def cycle(self) -> str:
+        """``every 1 ms`` or ``event``."""
         return f"every {self.cycle_ms} ms" if self.cycle_ms else "event"
 
 
@@ -256,6 +263,7 @@ class Contract:
 
     @property
     def max_payload(self) -> int:
+        """Largest number of payload signals of a frame."""
         return max(len(f.signals) for f in self.frames)
 
 
@@ -266,7 +274,7 @@ def _attr(obj: Any, name: str) -> str:
 
 
 def _raw(sig: Any, value: float) -> int:
-    """The raw value of physical ``value``; it must lie on the raw grid (within 1e-6 LSB)."""
+    """Return the raw value of physical ``value``, which must lie on the raw grid (1e-6 LSB)."""
     raw = (float(value) - float(sig.offset)) / float(sig.scale)
     nearest = round(raw)
     if abs(raw - nearest) > 1e-6:
@@ -279,8 +287,7 @@ def _table_of(sig: Any, frame: str, tables: list[Table]) -> Table:
     found = [t for t in tables if t.choices == choices]
     if len(found) != 1:
         raise DbcError(
-            f"{frame}.{sig.name}: its VAL_ must equal exactly one VAL_TABLE_ "
-            f"({len(found)} match)"
+            f"{frame}.{sig.name}: its VAL_ must equal exactly one VAL_TABLE_ ({len(found)} match)"
         )
     return found[0]
 
@@ -299,9 +306,13 @@ def _signal(sig: Any, frame: str, tables: list[Table]) -> Signal:
         raise DbcError(f"{what}: GenSigKind {kind!r} is not one of {KINDS}")
     scaled = float(sig.scale) != 1.0 or float(sig.offset) != 0.0
     raw_min, raw_max = _raw(sig, sig.minimum), _raw(sig, sig.maximum)
-    lo, hi = (-(1 << (sig.length - 1)), (1 << (sig.length - 1)) - 1) if sig.is_signed else (
-        0,
-        (1 << sig.length) - 1,
+    lo, hi = (
+        (-(1 << (sig.length - 1)), (1 << (sig.length - 1)) - 1)
+        if sig.is_signed
+        else (
+            0,
+            (1 << sig.length) - 1,
+        )
     )
     if not (lo <= raw_min <= raw_max <= hi):
         raise DbcError(f"{what}: raw range {raw_min}..{raw_max} does not fit {sig.length} bits")
@@ -405,9 +416,7 @@ def load(dbc_path: Path = DBC) -> Contract:
             raise DbcError(f"{m.name}: not a usable type name")
         dlcs.add(m.length)
         sigs = sorted(m.signals, key=lambda s: s.start)
-        head = [
-            (s.name, s.start, s.length, s.minimum, s.maximum) for s in sigs[: len(HEADER)]
-        ]
+        head = [(s.name, s.start, s.length, s.minimum, s.maximum) for s in sigs[: len(HEADER)]]
         if head != [tuple(h) for h in HEADER] or any(s.is_signed for s in sigs[:2]):
             raise DbcError(f"{m.name}: must start with the E2E header {HEADER}")
         payload = [_signal(s, m.name, tables) for s in sigs[len(HEADER) :]]
@@ -445,7 +454,7 @@ def load(dbc_path: Path = DBC) -> Contract:
 
 
 def _spec(s: Signal, choices: str = "&[]") -> str:
-    """A ``SignalSpec`` literal."""
+    """Spell the ``SignalSpec`` literal of ``s``."""
     return (
         f"SignalSpec {{ name: {str_lit(s.name)}, start_bit: {s.start}, bit_len: {s.length}, "
         f"signed: {'true' if s.signed else 'false'}, factor: {float_lit(s.factor)}, "
@@ -456,8 +465,13 @@ def _spec(s: Signal, choices: str = "&[]") -> str:
 
 
 def _header_signal(name: str, start: int, length: int, lo: int, hi: int) -> Signal:
-    """An E2E header signal (unsigned raw integer)."""
+    """Describe an E2E header signal (an unsigned raw integer)."""
     return Signal(name, start, length, False, 1.0, 0.0, lo, hi, lo, hi, "", "", "uint", "", "")
+
+
+def _echo_raw(s: Signal) -> str:
+    """Spell the raw value of a counter echo field (15 for none)."""
+    return f"self.{s.field}.map_or(AliveCounter::INVALID, AliveCounter::get)"
 
 
 def _write(s: Signal) -> str:
@@ -472,7 +486,7 @@ def _write(s: Signal) -> str:
         return f"w.raw({spec}, i64::from(self.{s.field}));"
     if s.kind == "const":
         return f"w.raw({spec}, i64::from({snake(s.name).upper()}));"
-    return f"w.raw({spec}, i64::from(self.{s.field}.map_or(AliveCounter::INVALID, AliveCounter::get)));"
+    return f"w.raw({spec}, i64::from({_echo_raw(s)}));"
 
 
 def _read(s: Signal) -> str:
@@ -499,7 +513,7 @@ def _value(s: Signal) -> str:
         return f"f64::from(self.{s.field})"
     if s.kind == "const":
         return f"f64::from({snake(s.name).upper()})"
-    return f"f64::from(self.{s.field}.map_or(AliveCounter::INVALID, AliveCounter::get))"
+    return f"f64::from({_echo_raw(s)})"
 
 
 def _from_value(s: Signal) -> str:
@@ -566,7 +580,9 @@ def _frame(f: Frame, c: Contract) -> list[str]:
     w = out.append
     out += doc(f.comment)
     w("///")
-    out += doc(f"ID 0x{f.frame_id:03X} ({f.frame_id}), DLC {f.dlc}, {f.cycle()}, sent by {f.sender}.")
+    out += doc(
+        f"ID 0x{f.frame_id:03X} ({f.frame_id}), DLC {f.dlc}, {f.cycle()}, sent by {f.sender}."
+    )
     w(f"#[derive(Debug, Clone, Copy, PartialEq{', Eq' if f.is_eq else ''})]")
     if f.fields:
         w(f"pub struct {f.name} {{")
@@ -586,7 +602,9 @@ def _frame(f: Frame, c: Contract) -> list[str]:
         choices = f"{s.table.rust_name}::CHOICES" if s.table else "&[]"
         w(f"    pub const {s.const}: SignalSpec = {_spec(s, choices)};")
     w("    /// The frame's description.")
-    sigs = ", ".join(["CRC_SIGNAL", "ALIVE_COUNTER_SIGNAL"] + [f"Self::{s.const}" for s in f.signals])
+    sigs = ", ".join(
+        ["CRC_SIGNAL", "ALIVE_COUNTER_SIGNAL"] + [f"Self::{s.const}" for s in f.signals]
+    )
     w(
         f"    pub const FRAME: FrameSpec = FrameSpec {{ name: {str_lit(f.name)}, id: Self::ID, "
         f"dlc: DLC, cycle_time_ms: {f.cycle_ms}, sender: {str_lit(f.sender)}, "
@@ -640,7 +658,8 @@ def _dispatch(c: Contract) -> list[str]:
     w = out.append
     n = len(c.frames)
     w("/// Every frame of the contract, in ID (priority) order.")
-    w(f"pub const FRAMES: [&FrameSpec; {n}] = [{', '.join(f'&{f.name}::FRAME' for f in c.frames)}];")
+    specs = ", ".join(f"&{f.name}::FRAME" for f in c.frames)
+    w(f"pub const FRAMES: [&FrameSpec; {n}] = [{specs}];")
     w("")
     w("/// Any decoded frame of the contract.")
     w("#[derive(Debug, Clone, Copy, PartialEq)]")
@@ -680,9 +699,12 @@ def _dispatch(c: Contract) -> list[str]:
     w("        }")
     w("    }")
     w("")
-    w("    /// Builds the frame with CAN ID `id` from its payload values in [`FrameSpec::payload`]")
-    w("    /// order. Physical values are only checked for finiteness (encoding clamps them); table,")
-    w("    /// flag and integer values must be integral and carried by their signal.")
+    out += doc(
+        "Builds the frame with CAN ID `id` from its payload values in [`FrameSpec::payload`] "
+        "order. Physical values are only checked for finiteness (encoding clamps them); table, "
+        "flag and integer values must be integral and carried by their signal.",
+        "    ",
+    )
     w("    pub fn from_values(id: u32, values: &[f64]) -> Result<Self, EncodeError> {")
     w("        match u16::try_from(id) {")
     for f in c.frames:
@@ -692,8 +714,10 @@ def _dispatch(c: Contract) -> list[str]:
     w("    }")
     w("}")
     w("")
-    w("/// Decodes any frame of the contract from its CAN ID and data (the DLC is the data's length).")
-    w("/// Never panics, for any ID and any number of bytes. Does not check the E2E header.")
+    out += doc(
+        "Decodes any frame of the contract from its CAN ID and data (the DLC is the data's "
+        "length). Never panics, for any ID and any number of bytes. Does not check the E2E header."
+    )
     w("pub fn decode_any(id: u32, data: &[u8]) -> Result<Frame, DecodeError> {")
     w("    let dlc = u8::try_from(data.len()).unwrap_or(u8::MAX);")
     w("    match u16::try_from(id) {")
@@ -706,12 +730,13 @@ def _dispatch(c: Contract) -> list[str]:
 
 
 def render_unformatted(c: Contract) -> str:
-    """The generated Rust source before rustfmt."""
+    """Render the Rust source of ``frames.rs`` (before rustfmt)."""
     out: list[str] = []
     w = out.append
     rel = DBC.relative_to(ROOT).as_posix()
     w(f"// @generated by tools/gen_wire.py from {rel}: do not edit.")
-    w("// Edit the DBC and run `python tools/gen_wire.py`; `make test` fails while this file is stale.")
+    w("// Edit the DBC and run `python tools/gen_wire.py`: `make test` fails while this file")
+    w("// is stale.")
     w("")
     out += doc(
         "The frames of the wire contract, generated from the DBC: the protocol version, the bit "
@@ -732,7 +757,9 @@ def render_unformatted(c: Contract) -> str:
     w("use super::e2e::AliveCounter;")
     w("use super::spec::{FrameSpec, SignalSpec};")
     w("")
-    w("/// Version of this wire contract (the DBC's `ProtocolVersion`), sent in [`EstimatorStatus`].")
+    out += doc(
+        "Version of this wire contract (the DBC's `ProtocolVersion`), sent in [`EstimatorStatus`]."
+    )
     w(f"pub const PROTOCOL_VERSION: u8 = {c.protocol_version};")
     w("/// Nominal bit rate of the bus (the DBC's `Baudrate`, bit/s).")
     w(f"pub const BIT_RATE_BPS: u32 = {int_lit(c.bit_rate_bps)};")
@@ -740,7 +767,9 @@ def render_unformatted(c: Contract) -> str:
     w(f"pub const DLC: u8 = {c.dlc};")
     w("/// Length of every frame's data (bytes).")
     w(f"pub const FRAME_LEN: usize = {c.dlc};")
-    w("/// Largest number of payload signals (not counting the CRC and the alive counter) in a frame.")
+    out += doc(
+        "Largest number of payload signals (not counting the CRC and the alive counter) in a frame."
+    )
     w(f"pub const MAX_PAYLOAD_SIGNALS: usize = {c.max_payload};")
     w("")
     for f in c.frames:

@@ -88,7 +88,7 @@ def scenario_run(name: str = "cop-step") -> tuple[np.ndarray, Any, np.ndarray, n
 def encoder_frame(
     ankle_rad: float, knee_rad: float, counter: int, faults: tuple[int, int] = (0, 0)
 ) -> bytes:
-    """Encode a JointEncoder frame (angles in rad), the ``counter``-th, through the sample encoder.
+    """Encode the ``counter``-th JointEncoder frame (angles in rad) through the sample encoder.
 
     The insole frame of the same sample (with zero forces) is not used.
     """
@@ -98,10 +98,10 @@ def encoder_frame(
 
 
 def insole_frame(forces_n: Iterable[float], counter: int, fault: int = 0) -> bytes:
-    """Encode an Insole frame from ``[toe_n, heel_n, toe_shear, heel_shear]`` (N), the
-    ``counter``-th, through the sample encoder.
+    """Encode the ``counter``-th Insole frame through the sample encoder.
 
-    The encoder frame of the same sample (with zero angles) is not used.
+    ``forces_n`` are ``[toe_n, heel_n, toe_shear, heel_shear]`` (N). The encoder frame of the
+    same sample (with zero angles) is not used.
     """
     sample = (0.0, 0.0, *(float(x) for x in forces_n))
     return wire.sample_frames(sample, wire.alive_counter(counter), (True, True, not fault))[1][1]

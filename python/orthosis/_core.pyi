@@ -417,9 +417,9 @@ def wire_decode(
     can_id: int, data: bytes | bytearray, choices: bool = False
 ) -> dict[str, float | int | str]: ...
 def wire_encode_sample(
-    sample: ArrayLike,
+    sample: list[float] | tuple[float, ...],
     counter: int,
-    valid: tuple[bool, bool, bool] = (True, True, True),
+    valid: tuple[bool, bool, bool] | None = None,
     strict: bool = False,
 ) -> list[tuple[int, bytes]]: ...
 def wire_alive_counter(n: int) -> int: ...

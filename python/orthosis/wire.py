@@ -168,9 +168,7 @@ def cyclic_frames() -> dict[str, float]:
     dict of str to float
         Frame name -> cycle time (ms), in ID order.
     """
-    return {
-        f["name"]: float(f["cycle_time_ms"]) for f in _core.wire_frames() if f["cycle_time_ms"]
-    }
+    return {f["name"]: float(f["cycle_time_ms"]) for f in _core.wire_frames() if f["cycle_time_ms"]}
 
 
 def frame_bits_nominal(data_len: int = 8) -> int:

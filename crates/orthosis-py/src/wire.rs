@@ -225,20 +225,20 @@ fn encoded_bytes<'py>(
 /// data)]``, both with alive counter `counter`.
 ///
 /// `sample` is ``[ankle, knee_flexion, toe_normal, heel_normal, toe_shear, heel_shear]`` (rad,
-/// rad, N, N, N, N), a row of ``Estimator.run``'s input; `valid` is ``(ankle, knee, insole)``: an
-/// invalid input goes out with its sensor's fault flag set. Out-of-range values are clamped to
+/// rad, N, N, N, N), a row of ``Estimator.run``'s input; `valid` is ``(ankle, knee, insole)``
+/// (default all valid): an invalid input goes out with its sensor's fault flag set. Out-of-range values are clamped to
 /// the DBC range, or raise with `strict=True`; a non-finite value raises.
 #[pyfunction]
-#[pyo3(signature = (sample, counter, valid=(true, true, true), strict=false))]
+#[pyo3(signature = (sample, counter, valid=None, strict=false))]
 fn wire_encode_sample<'py>(
     py: Python<'py>,
     sample: [f64; 6],
     counter: u8,
-    valid: (bool, bool, bool),
+    valid: Option<(bool, bool, bool)>,
     strict: bool,
 ) -> PyResult<Vec<(u16, Bound<'py, PyBytes>)>> {
     let [ankle, knee, toe_normal_n, heel_normal_n, toe_shear_n, heel_shear_n] = sample;
-    let (ankle_ok, knee_ok, insole_ok) = valid;
+    let (ankle_ok, knee_ok, insole_ok) = valid.unwrap_or((true, true, true));
     let frames = SampleFrames::new(&Sample {
         time_us: 0,
         ankle_angle_rad: ankle,
