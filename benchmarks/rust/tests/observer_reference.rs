@@ -54,18 +54,15 @@ fn symmetrize(p: &mut Covariance) {
 }
 
 impl Reference {
-    fn new(obs: Observer, cfg: &ObserverConfig) -> Self {
+    fn new(obs: Observer, cfg: &ObserverConfig, dt: f64) -> Self {
         Self {
             obs,
             x: *obs.state(),
             p: *obs.covariance(),
             u_prev: Vector2::zeros(),
-            q_d: State::from_column_slice(&cfg.process_noise) * cfg.dt,
-            r_d: [
-                cfg.measurement_noise[0] / cfg.dt,
-                cfg.measurement_noise[1] / cfg.dt,
-            ],
-            dt: cfg.dt,
+            q_d: State::from_column_slice(&cfg.process_noise) * dt,
+            r_d: [cfg.measurement_noise[0] / dt, cfg.measurement_noise[1] / dt],
+            dt,
         }
     }
 
@@ -119,10 +116,10 @@ impl Reference {
 }
 
 fn check(body: BodyParams, opts: TrajectoryOptions) {
-    let cfg = ObserverConfig::default();
+    let (cfg, dt) = (ObserverConfig::default(), 1e-3);
     let model = Model::new(body, SeatKind::Balanced, 0.08).unwrap();
-    let mut obs = Observer::new(model, &cfg).unwrap();
-    let mut reference = Reference::new(obs, &cfg);
+    let mut obs = Observer::new(model, &cfg, dt).unwrap();
+    let mut reference = Reference::new(obs, &cfg, dt);
     let inputs = Inputs::new(&opts);
     let s0 = inputs.samples[0];
     let q0 = Vector2::new(s0.ankle_angle_rad, s0.ankle_angle_rad - s0.knee_flexion_rad);

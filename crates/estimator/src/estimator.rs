@@ -12,6 +12,7 @@ use crate::model::Model;
 use crate::observer::{EncoderMeasurement, Observer, ObserverConfig, State, STATE_DIM};
 use crate::params::{BodyParams, ParamError};
 use crate::seat::{SeatKind, SeatModel};
+use crate::settings::{Count, Field, Rule, Settings, Slot};
 use crate::svf::Svf;
 use crate::Vector2;
 
@@ -32,7 +33,7 @@ pub struct EstimatorConfig {
     pub cutoff_hz: f64,
     /// Fixed step (s).
     pub dt: f64,
-    /// EKF noise densities (`dt` is taken from above).
+    /// EKF noise densities (its step is `dt` above).
     pub observer: ObserverConfig,
     /// GRF uses the insole's shear readings.
     pub grf_shear: bool,
@@ -60,6 +61,68 @@ impl Default for EstimatorConfig {
             seat_calibration: false,
             calibration_samples: 50,
         }
+    }
+}
+
+/// The bundle's settings by name (the Python keywords); the observer's densities are flattened in.
+impl Settings for EstimatorConfig {
+    fn fields(&mut self, visit: &mut dyn FnMut(Field<'_>)) {
+        use Rule::{Any, Positive};
+        let body = "The estimators' own body parameters; their seated pose builds the seat.";
+        visit(Field::new("body", body, Any, Slot::Body(&mut self.body)));
+        let foot = "Foot and insole geometry.";
+        visit(Field::new("foot", foot, Any, Slot::Foot(&mut self.foot)));
+        visit(Field::choice("seat", "Form of eq. (19).", &mut self.seat));
+        let clearance = "h_SO - z3,0 (m).";
+        visit(Field::float(
+            "seat_clearance",
+            clearance,
+            Positive,
+            &mut self.seat_clearance_m,
+        ));
+        visit(Field::float(
+            "cutoff_hz",
+            "SVF cut-off (Hz).",
+            Positive,
+            &mut self.cutoff_hz,
+        ));
+        visit(Field::float(
+            "dt",
+            "Fixed step (s).",
+            Positive,
+            &mut self.dt,
+        ));
+        self.observer.fields(visit);
+        visit(Field::flag(
+            "grf_shear",
+            "GRF uses the shear readings.",
+            &mut self.grf_shear,
+        ));
+        let inertia = "GRF keeps the phi1'' term of eq. (27), with the SVF acceleration.";
+        visit(Field::flag("grf_inertia", inertia, &mut self.grf_inertia));
+        let calibration = "Build the seat from the seated pose measured at start-up.";
+        visit(Field::flag(
+            "seat_calibration",
+            calibration,
+            &mut self.seat_calibration,
+        ));
+        visit(Field::new(
+            "calibration_samples",
+            "Samples averaged by the seat calibration (>= 1).",
+            Positive,
+            Slot::Count(Count::U32(&mut self.calibration_samples)),
+        ));
+    }
+
+    fn check(&self) -> Result<(), ParamError> {
+        // The SVF's cut-off below the Nyquist frequency, a step of whole microseconds.
+        if self.cutoff_hz * self.dt >= 0.5 {
+            return Err(ParamError::OutOfRange("cutoff_hz"));
+        }
+        if !(1.0..=1e9).contains(&libm::round(self.dt * 1e6)) {
+            return Err(ParamError::OutOfRange("dt"));
+        }
+        Ok(())
     }
 }
 
@@ -164,28 +227,13 @@ pub struct Estimator {
 }
 
 impl Estimator {
-    /// Builds the bundle; validates the configuration.
+    /// Builds the bundle; validates the configuration ([`Settings::validate`]).
     pub fn new(cfg: EstimatorConfig) -> Result<Self, ParamError> {
-        let cfg = EstimatorConfig {
-            foot: FootParams::new(cfg.foot)?,
-            ..cfg
-        };
+        cfg.validate()?;
         let model = Model::new(cfg.body, cfg.seat, cfg.seat_clearance_m)?;
         let svf = Svf::new(cfg.cutoff_hz, cfg.dt)?;
-        let obs = Observer::new(
-            model,
-            &ObserverConfig {
-                dt: cfg.dt,
-                ..cfg.observer
-            },
-        )?;
+        let obs = Observer::new(model, &cfg.observer, cfg.dt)?;
         let dt_us = libm::round(cfg.dt * 1e6);
-        if !(1.0..=1e9).contains(&dt_us) {
-            return Err(ParamError::OutOfRange("dt"));
-        }
-        if cfg.calibration_samples == 0 {
-            return Err(ParamError::NotPositive("calibration_samples"));
-        }
         let b = cfg.body.values();
         Ok(Self {
             cfg,

@@ -5,6 +5,7 @@
 //! sole at `z = -h_A`. The foot is static and fixed to the ground.
 
 use crate::params::{BodyParams, ParamError};
+use crate::settings::{Field, Rule, Settings};
 use crate::Vector2;
 
 /// Foot and insole geometry (DESIGN.md section 6).
@@ -57,30 +58,10 @@ impl FootParams {
         com_m: 0.05,
     };
 
-    /// Validates a foot: finite, non-negative mass and height, sensors on both sides of a sole of
-    /// positive length.
+    /// Validates a foot ([`Settings::validate`]): finite, non-negative mass and height, sensors on
+    /// both sides of a sole of positive length.
     pub fn new(f: FootParams) -> Result<Self, ParamError> {
-        for (n, x) in [
-            ("foot.mass", f.mass_kg),
-            ("foot.ankle_height", f.ankle_height_m),
-            ("foot.toe", f.toe_m),
-            ("foot.heel", f.heel_m),
-            ("foot.com", f.com_m),
-        ] {
-            if !x.is_finite() {
-                return Err(ParamError::NotFinite(n));
-            }
-        }
-        if f.mass_kg < 0.0 {
-            return Err(ParamError::Negative("foot.mass"));
-        }
-        if f.ankle_height_m < 0.0 {
-            return Err(ParamError::Negative("foot.ankle_height"));
-        }
-        if f.toe_m + f.heel_m <= 0.0 {
-            return Err(ParamError::NotPositive("foot.toe + foot.heel"));
-        }
-        Ok(f)
+        f.validate().map(|()| f)
     }
 
     /// Centre of pressure, eq. (23) (m); NaN-free: `None` when the total normal force is zero.
@@ -154,6 +135,43 @@ impl FootParams {
 impl Default for FootParams {
     fn default() -> Self {
         Self::DEFAULT
+    }
+}
+
+/// The foot by name (the Python keywords); defaults [`FootParams::DEFAULT`].
+impl Settings for FootParams {
+    fn fields(&mut self, visit: &mut dyn FnMut(Field<'_>)) {
+        use Rule::{Finite, NonNegative};
+        let f = Field::float;
+        visit(f(
+            "mass",
+            "Foot mass m_Foot (kg).",
+            NonNegative,
+            &mut self.mass_kg,
+        ));
+        let h = "Ankle height above the sole h_A (m).";
+        visit(f("ankle_height", h, NonNegative, &mut self.ankle_height_m));
+        visit(f(
+            "toe",
+            "Toe sensor ahead of the ankle s_T (m).",
+            Finite,
+            &mut self.toe_m,
+        ));
+        visit(f(
+            "heel",
+            "Heel sensor behind the ankle s_H (m).",
+            Finite,
+            &mut self.heel_m,
+        ));
+        let com = "Foot centre of mass ahead of the ankle s_CoM (m).";
+        visit(f("com", com, Finite, &mut self.com_m));
+    }
+
+    fn check(&self) -> Result<(), ParamError> {
+        if self.toe_m + self.heel_m <= 0.0 {
+            return Err(ParamError::NotPositive("toe + heel"));
+        }
+        Ok(())
     }
 }
 

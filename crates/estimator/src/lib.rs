@@ -53,19 +53,17 @@ pub mod node;
 pub mod observer;
 pub mod params;
 pub mod seat;
+pub mod settings;
 pub mod supervisor;
 pub mod svf;
 pub mod wire;
 
 pub use estimator::{Estimates, Estimator, EstimatorConfig, InputValidity, Sample};
 pub use grf::{FootParams, GrfEstimator};
+pub use linalg::{Matrix2, Vector2};
 pub use model::Model;
 pub use observer::{Observer, ObserverConfig};
 pub use params::{BodyParams, BodyValues, ParamError};
 pub use seat::{SeatKind, SeatModel};
+pub use settings::{Labelled, Settings};
 pub use svf::Svf;
-
-/// Two-element column vector (joint space).
-pub type Vector2 = nalgebra::Vector2<f64>;
-/// 2x2 matrix (joint space).
-pub type Matrix2 = nalgebra::Matrix2<f64>;

@@ -1,7 +1,13 @@
-//! Small fixed-size linear algebra the core needs beyond nalgebra's no_std surface: the matrix
-//! exponential (construction time only) and symmetric helpers (step path, bounded).
+//! Small fixed-size linear algebra: the joint-space types, and what the core needs beyond
+//! nalgebra's no_std surface: the matrix exponential (construction time only) and symmetric
+//! helpers (step path, bounded).
 
 use nalgebra::SMatrix;
+
+/// Two-element column vector (joint space).
+pub type Vector2 = nalgebra::Vector2<f64>;
+/// 2x2 matrix (joint space).
+pub type Matrix2 = nalgebra::Matrix2<f64>;
 
 /// Matrix exponential `e^A` by scaling and squaring with a truncated Taylor series.
 ///
@@ -81,7 +87,6 @@ pub fn is_positive_definite<const N: usize>(p: &SMatrix<f64, N, N>) -> bool {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use nalgebra::Matrix2;
 
     #[test]
     fn expm_of_rotation_generator() {

@@ -26,6 +26,7 @@ use nalgebra::{SMatrix, SVector};
 use crate::linalg::{all_finite, symmetrize, symmetrize_finite};
 use crate::model::{Model, Trig};
 use crate::params::ParamError;
+use crate::settings::{Field, Rule, Settings, Slot};
 use crate::Vector2;
 
 /// Dimension of the observer state.
@@ -48,15 +49,13 @@ pub type State = SVector<f64, STATE_DIM>;
 /// Observer covariance.
 pub type Covariance = SMatrix<f64, STATE_DIM, STATE_DIM>;
 
-/// Noise densities of the observer.
+/// Noise densities of the observer (the step is the estimator's, [`Observer::new`]).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ObserverConfig {
     /// Continuous process-noise density `Q` (diagonal), in the state's units squared per second.
     pub process_noise: [f64; STATE_DIM],
     /// Continuous measurement-noise density `S` (diagonal) of `[phi1, phi2]` (rad^2 s).
     pub measurement_noise: [f64; 2],
-    /// Step (s).
-    pub dt: f64,
 }
 
 impl ObserverConfig {
@@ -71,8 +70,27 @@ impl Default for ObserverConfig {
         Self {
             process_noise: Self::PAPER_PROCESS_NOISE,
             measurement_noise: Self::PAPER_MEASUREMENT_NOISE,
-            dt: 1e-3,
         }
+    }
+}
+
+/// The densities by name; every entry finite and positive (S is inverted in the gain).
+impl Settings for ObserverConfig {
+    fn fields(&mut self, visit: &mut dyn FnMut(Field<'_>)) {
+        let q = "EKF continuous process-noise density Q, diagonal (6,).";
+        visit(Field::new(
+            "process_noise",
+            q,
+            Rule::Positive,
+            Slot::Floats(&mut self.process_noise),
+        ));
+        let s = "EKF continuous measurement-noise density S, diagonal (2,) (rad^2 s).";
+        visit(Field::new(
+            "measurement_noise",
+            s,
+            Rule::Positive,
+            Slot::Floats(&mut self.measurement_noise),
+        ));
     }
 }
 
@@ -115,39 +133,18 @@ pub struct Observer {
 }
 
 impl Observer {
-    /// Builds the observer on `model` and computes the steady-state covariance at the model's
-    /// seated pose (at rest, zero torque), by iterating the discrete Riccati recursion.
-    pub fn new(model: Model, cfg: &ObserverConfig) -> Result<Self, ParamError> {
-        if !cfg.dt.is_finite() {
-            return Err(ParamError::NotFinite("dt"));
-        }
-        if cfg.dt <= 0.0 {
-            return Err(ParamError::NotPositive("dt"));
-        }
-        for q in cfg.process_noise {
-            if !q.is_finite() {
-                return Err(ParamError::NotFinite("process_noise"));
-            }
-            if q <= 0.0 {
-                return Err(ParamError::NotPositive("process_noise"));
-            }
-        }
-        for s in cfg.measurement_noise {
-            if !s.is_finite() {
-                return Err(ParamError::NotFinite("measurement_noise"));
-            }
-            if s <= 0.0 {
-                return Err(ParamError::NotPositive("measurement_noise"));
-            }
-        }
-        let q_d = State::from_column_slice(&cfg.process_noise) * cfg.dt;
-        let r_d = [
-            cfg.measurement_noise[0] / cfg.dt,
-            cfg.measurement_noise[1] / cfg.dt,
-        ];
+    /// Builds the observer on `model` for steps of `dt` seconds and computes the steady-state
+    /// covariance at the model's seated pose (at rest, zero torque), by iterating the discrete
+    /// Riccati recursion.
+    pub fn new(model: Model, cfg: &ObserverConfig, dt: f64) -> Result<Self, ParamError> {
+        Rule::Positive.check("dt", dt)?;
+        cfg.validate()?;
+        let q_d = State::from_column_slice(&cfg.process_noise) * dt;
+        let [s1, s2] = cfg.measurement_noise;
+        let r_d = [s1 / dt, s2 / dt];
         let mut obs = Self {
             model,
-            dt: cfg.dt,
+            dt,
             q_d,
             r_d,
             x: State::zeros(),

@@ -2,6 +2,8 @@
 
 use core::fmt;
 
+use crate::settings::{Field, Rule, Settings};
+
 /// Why a parameter set was rejected.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum ParamError {
@@ -13,6 +15,33 @@ pub enum ParamError {
     Negative(&'static str),
     /// The named value lies outside its physically meaningful range.
     OutOfRange(&'static str),
+    /// The named count is negative or larger than its field holds.
+    Count {
+        /// The field.
+        name: &'static str,
+        /// The largest value it holds.
+        max: u64,
+    },
+    /// The first named value must be less than the second.
+    Order {
+        /// The value that must be smaller.
+        lower: &'static str,
+        /// The value that must be larger.
+        upper: &'static str,
+    },
+}
+
+impl ParamError {
+    /// The (first) field the error names.
+    pub fn name(&self) -> &'static str {
+        match *self {
+            Self::NotFinite(n) | Self::NotPositive(n) | Self::Negative(n) | Self::OutOfRange(n) => {
+                n
+            }
+            Self::Count { name, .. } => name,
+            Self::Order { lower, .. } => lower,
+        }
+    }
 }
 
 impl fmt::Display for ParamError {
@@ -22,6 +51,12 @@ impl fmt::Display for ParamError {
             Self::NotPositive(n) => write!(f, "parameter `{n}` must be positive"),
             Self::Negative(n) => write!(f, "parameter `{n}` must not be negative"),
             Self::OutOfRange(n) => write!(f, "parameter `{n}` is out of its physical range"),
+            Self::Count { name, max } => {
+                write!(f, "parameter `{name}` must be a whole number in 0..={max}")
+            }
+            Self::Order { lower, upper } => {
+                write!(f, "parameter `{lower}` must be less than `{upper}`")
+            }
         }
     }
 }
@@ -65,6 +100,57 @@ pub struct BodyParams(BodyValues);
 
 const DEG: f64 = core::f64::consts::PI / 180.0;
 
+/// Table 1's parameters by name; defaults (where a value may be left out) from "Ref.".
+impl Settings for BodyValues {
+    fn fields(&mut self, visit: &mut dyn FnMut(Field<'_>)) {
+        use Rule::{NonNegative, Positive};
+        let f = Field::float;
+        visit(f("m1", "Shank mass (kg).", Positive, &mut self.m1).required());
+        visit(f("m2", "Thigh mass (kg).", Positive, &mut self.m2).required());
+        let m3 = "Upper-body point mass at the hip (kg).";
+        visit(f("m3", m3, Positive, &mut self.m3).required());
+        let j1 = "Shank moment of inertia about the ankle (kg m^2).";
+        visit(f("j1", j1, Positive, &mut self.j1).required());
+        let j2 = "Thigh moment of inertia about its centre of mass (kg m^2).";
+        visit(f("j2", j2, Positive, &mut self.j2).required());
+        visit(f("l1", "Shank length (m).", Positive, &mut self.l1).required());
+        visit(f("l2", "Thigh length (m).", Positive, &mut self.l2).required());
+        visit(f(
+            "d1",
+            "Ankle damping (N m s/rad).",
+            NonNegative,
+            &mut self.d1,
+        ));
+        visit(f(
+            "d2",
+            "Knee damping (N m s/rad).",
+            NonNegative,
+            &mut self.d2,
+        ));
+        visit(f(
+            "g",
+            "Gravitational acceleration (m/s^2).",
+            Positive,
+            &mut self.g,
+        ));
+        let p1 = "Seated shank angle phi1,0 (rad).";
+        visit(f("phi1_0", p1, Rule::Finite, &mut self.phi1_0));
+        let p2 = "Seated thigh angle phi2,0 (rad).";
+        visit(f("phi2_0", p2, Rule::Finite, &mut self.phi2_0));
+    }
+
+    fn check(&self) -> Result<(), ParamError> {
+        // The seat model (19) needs cot(phi1,0): the seated shank must not lie flat.
+        if libm::sin(self.phi1_0) < 0.1 {
+            return Err(ParamError::OutOfRange("phi1_0"));
+        }
+        if libm::fabs(self.phi2_0) > core::f64::consts::FRAC_PI_2 {
+            return Err(ParamError::OutOfRange("phi2_0"));
+        }
+        Ok(())
+    }
+}
+
 impl BodyParams {
     /// Table 1, column "Ref." (a 100 kg subject after Nigg and Herzog, 1995).
     pub const REFERENCE: BodyValues = BodyValues {
@@ -98,54 +184,9 @@ impl BodyParams {
         phi2_0: 4.76 * DEG,
     };
 
-    /// Validates a parameter set.
+    /// Validates a parameter set ([`BodyValues`]' rules and checks, [`Settings::validate`]).
     pub fn new(v: BodyValues) -> Result<Self, ParamError> {
-        let all = [
-            ("m1", v.m1),
-            ("m2", v.m2),
-            ("m3", v.m3),
-            ("j1", v.j1),
-            ("j2", v.j2),
-            ("l1", v.l1),
-            ("l2", v.l2),
-            ("d1", v.d1),
-            ("d2", v.d2),
-            ("g", v.g),
-            ("phi1_0", v.phi1_0),
-            ("phi2_0", v.phi2_0),
-        ];
-        for (name, x) in all {
-            if !x.is_finite() {
-                return Err(ParamError::NotFinite(name));
-            }
-        }
-        for (name, x) in [
-            ("m1", v.m1),
-            ("m2", v.m2),
-            ("m3", v.m3),
-            ("j1", v.j1),
-            ("j2", v.j2),
-            ("l1", v.l1),
-            ("l2", v.l2),
-            ("g", v.g),
-        ] {
-            if x <= 0.0 {
-                return Err(ParamError::NotPositive(name));
-            }
-        }
-        for (name, x) in [("d1", v.d1), ("d2", v.d2)] {
-            if x < 0.0 {
-                return Err(ParamError::Negative(name));
-            }
-        }
-        // The seat model (19) needs cot(phi1,0): the seated shank must not lie flat.
-        if libm::sin(v.phi1_0) < 0.1 {
-            return Err(ParamError::OutOfRange("phi1_0"));
-        }
-        if libm::fabs(v.phi2_0) > core::f64::consts::FRAC_PI_2 {
-            return Err(ParamError::OutOfRange("phi2_0"));
-        }
-        Ok(Self(v))
+        v.validate().map(|()| Self(v))
     }
 
     /// Table 1 "Ref.".

@@ -5,6 +5,7 @@
 //! above it both vanish. Both forces and their first derivatives are continuous at `h_SO`.
 
 use crate::params::{BodyParams, ParamError};
+use crate::settings::Labelled;
 
 /// How `c_h` of eq. (19) is chosen.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -17,6 +18,19 @@ pub enum SeatKind {
     Literal,
     /// No seat at all (free double pendulum).
     None,
+}
+
+impl Labelled for SeatKind {
+    const WHAT: &'static str = "seat";
+    const ALL: &'static [Self] = &[Self::Balanced, Self::Literal, Self::None];
+
+    fn label(self) -> &'static str {
+        match self {
+            Self::Balanced => "balanced",
+            Self::Literal => "literal",
+            Self::None => "none",
+        }
+    }
 }
 
 /// The seat of one model, built from that model's own parameters and seated pose.

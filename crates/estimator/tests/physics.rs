@@ -102,7 +102,7 @@ fn observer_jacobian_matches_central_differences() {
     for _ in 0..200 {
         let body = random_body(&mut r);
         let m = Model::new(body, SeatKind::Balanced, 0.08).unwrap();
-        let obs = Observer::new(m, &ObserverConfig::default()).unwrap();
+        let obs = Observer::new(m, &ObserverConfig::default(), 1e-3).unwrap();
         // states around the seated pose (seat active) and up to standing (seat off)
         let x = State::from([
             (88.0 + 14.0 * r()) * DEG,

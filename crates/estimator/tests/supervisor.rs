@@ -30,7 +30,7 @@ fn healthy() -> CycleHealth {
 /// A supervisor that has passed its start-up and assists with the full gain.
 fn assisting() -> Supervisor {
     let cfg = SupervisorConfig::default();
-    let mut s = Supervisor::new(cfg, DT);
+    let mut s = Supervisor::new(cfg, DT).unwrap();
     let h = healthy();
     for _ in 0..cfg.startup_cycles {
         s.update(&h, 0.0);
@@ -46,7 +46,7 @@ fn assisting() -> Supervisor {
 #[test]
 fn startup_waits_the_configured_cycles() {
     let cfg = SupervisorConfig::default();
-    let mut s = Supervisor::new(cfg, DT);
+    let mut s = Supervisor::new(cfg, DT).unwrap();
     let mut h = healthy();
     h.started = false;
     s.update(&h, 0.0);
@@ -451,7 +451,7 @@ const FLEX: f64 = 45.0 * DEG;
 #[test]
 fn shaper_rate_and_hard_limits() {
     let cfg = ShapingConfig::default();
-    let mut s = Shaper::new(cfg, DT);
+    let mut s = Shaper::new(cfg, DT).unwrap();
     let mut prev = 0.0;
     for n in 0..200 {
         let c = s.shape(1e6, FLEX, None);
@@ -470,7 +470,7 @@ fn shaper_rate_and_hard_limits() {
 #[test]
 fn bus_limit_only_lowers_and_falls_at_the_rate_limit() {
     let cfg = ShapingConfig::default();
-    let mut s = Shaper::new(cfg, DT);
+    let mut s = Shaper::new(cfg, DT).unwrap();
     for _ in 0..100 {
         s.shape(100.0, FLEX, None);
     }
@@ -494,7 +494,7 @@ fn bus_limit_only_lowers_and_falls_at_the_rate_limit() {
 #[test]
 fn end_stop_limits_follow_the_knee_flexion() {
     let cfg = ShapingConfig::default();
-    let mut s = Shaper::new(cfg, DT);
+    let mut s = Shaper::new(cfg, DT).unwrap();
     // extension near full extension: limit 120 * (flex + 2 deg) / 10 deg
     for (flex_deg, ext) in [
         (-5.0, 0.0),
@@ -503,7 +503,7 @@ fn end_stop_limits_follow_the_knee_flexion() {
         (3.0, 60.0),
         (20.0, 120.0),
     ] {
-        let mut s2 = Shaper::new(cfg, DT);
+        let mut s2 = Shaper::new(cfg, DT).unwrap();
         for _ in 0..500 {
             s2.shape(1e3, flex_deg * DEG, None);
         }
@@ -519,7 +519,7 @@ fn end_stop_limits_follow_the_knee_flexion() {
     }
     assert!((s.command_nm() + 60.0).abs() < 1e-9);
     // unknown flexion: no torque
-    let mut s3 = Shaper::new(cfg, DT);
+    let mut s3 = Shaper::new(cfg, DT).unwrap();
     assert_eq!(s3.shape(50.0, f64::NAN, None), 0.0);
 }
 
@@ -527,7 +527,7 @@ fn end_stop_limits_follow_the_knee_flexion() {
 fn safe_stop_ramp_reaches_zero_in_exactly_the_ramp_time() {
     let cfg = ShapingConfig::default();
     for (c0, ramp_s) in [(80.0, 0.3), (-37.5, 0.3), (5.0, 0.05), (1e-3, 0.05)] {
-        let mut s = Shaper::new(cfg, DT);
+        let mut s = Shaper::new(cfg, DT).unwrap();
         for _ in 0..1000 {
             s.shape(c0, FLEX, None);
         }
@@ -566,7 +566,7 @@ proptest! {
         )
     ) {
         let cfg = ShapingConfig::default();
-        let mut s = Shaper::new(cfg, DT);
+        let mut s = Shaper::new(cfg, DT).unwrap();
         let mut prev = 0.0;
         for (target, flex, request, ramp) in steps {
             if let Some(r) = request {

@@ -112,7 +112,6 @@ impl PyEstimatorConfig {
                     measurement_noise,
                     ObserverConfig::PAPER_MEASUREMENT_NOISE,
                 )?,
-                dt,
             },
             grf_shear,
             grf_inertia,

@@ -1,7 +1,11 @@
 //! The node's configuration.
 
 use crate::estimator::EstimatorConfig;
+use crate::params::ParamError;
+use crate::settings::{Field, Labelled, Rule, Settings, Slot};
 use crate::supervisor::{ShapingConfig, SupervisorConfig};
+
+use super::Verdict;
 
 /// Assist source.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -13,6 +17,31 @@ pub enum AssistSource {
     /// The observer (default).
     Obs,
 }
+
+impl Labelled for AssistSource {
+    const WHAT: &'static str = "assist source";
+    const ALL: &'static [Self] = &[Self::Obs, Self::Grf, Self::Id];
+
+    fn label(self) -> &'static str {
+        match self {
+            Self::Id => "ID",
+            Self::Grf => "GRF",
+            Self::Obs => "OBS",
+        }
+    }
+}
+
+impl Labelled for Verdict {
+    const WHAT: &'static str = "verdict";
+    const ALL: &'static [Self] = &Verdict::ALL;
+
+    fn label(self) -> &'static str {
+        self.name()
+    }
+}
+
+/// The largest hard limit (N m): the range of the command frame's torque signal.
+pub const MAX_HARD_LIMIT_NM: f64 = 300.0;
 
 /// Node configuration.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -38,5 +67,37 @@ impl Default for NodeConfig {
             supervisor: SupervisorConfig::default(),
             shaping: ShapingConfig::default(),
         }
+    }
+}
+
+/// The node's settings by name, flat (the Python keywords and `to_dict` keys): the estimators, the
+/// assist law, then the command limits and the supervisor thresholds.
+impl Settings for NodeConfig {
+    fn fields(&mut self, visit: &mut dyn FnMut(Field<'_>)) {
+        let estimator = "The estimators' own model and settings.";
+        visit(Field::new(
+            "estimator",
+            estimator,
+            Rule::Any,
+            Slot::Estimator(&mut self.estimator),
+        ));
+        let ratio = "a = motor / wearer torque; the command is a / (1 + a) * T^.";
+        visit(Field::float(
+            "assist_ratio",
+            ratio,
+            Rule::NonNegative,
+            &mut self.assist_ratio,
+        ));
+        let source = "Estimate the command follows.";
+        visit(Field::choice("source", source, &mut self.source));
+        self.shaping.fields(visit);
+        self.supervisor.fields(visit);
+    }
+
+    fn check(&self) -> Result<(), ParamError> {
+        if self.shaping.hard_limit_nm > MAX_HARD_LIMIT_NM {
+            return Err(ParamError::OutOfRange("hard_limit_nm"));
+        }
+        Ok(())
     }
 }

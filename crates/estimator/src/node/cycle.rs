@@ -11,6 +11,7 @@ use crate::grf::InsoleForces;
 use crate::linalg::is_positive_definite;
 use crate::observer::STATE_DIM;
 use crate::params::ParamError;
+use crate::settings::Settings;
 use crate::supervisor::{CycleHealth, InputHealth, Shaper, Supervisor, SupervisorAction};
 use crate::wire::{
     AliveCounter, CommandMode, E2eState, EstimatorState, EstimatorStatus, Insole, JointEncoder,
@@ -19,40 +20,20 @@ use crate::wire::{
 use crate::Vector2;
 
 impl Node {
-    /// Builds the node; validates the configuration.
+    /// Builds the node; validates the configuration ([`Settings::validate`]).
     pub fn new(cfg: NodeConfig) -> Result<Self, ParamError> {
-        if !cfg.assist_ratio.is_finite() {
-            return Err(ParamError::NotFinite("assist_ratio"));
-        }
-        if cfg.assist_ratio < 0.0 {
-            return Err(ParamError::Negative("assist_ratio"));
-        }
-        let s = &cfg.shaping;
-        for (n, x) in [
-            ("hard_limit_nm", s.hard_limit_nm),
-            ("rate_limit_nm_per_s", s.rate_limit_nm_s),
-            ("cycle_budget_us", cfg.supervisor.cycle_budget_us),
-        ] {
-            if !x.is_finite() {
-                return Err(ParamError::NotFinite(n));
-            }
-            if x <= 0.0 {
-                return Err(ParamError::NotPositive(n));
-            }
-        }
-        if s.hard_limit_nm > 300.0 {
-            // the command frame carries +-300 N m
-            return Err(ParamError::OutOfRange("hard_limit_nm"));
-        }
+        cfg.validate()?;
         let estimator = Estimator::new(cfg.estimator)?;
         let dt = cfg.estimator.dt;
         let b = cfg.estimator.body.values();
         let body_weight_n = (b.m1 + b.m2 + b.m3 + cfg.estimator.foot.mass_kg) * b.g;
+        let supervisor = Supervisor::new(cfg.supervisor, dt)?;
+        let shaper = Shaper::new(cfg.shaping, dt)?;
         Ok(Self {
             cfg,
             estimator,
-            supervisor: Supervisor::new(cfg.supervisor, dt),
-            shaper: Shaper::new(cfg.shaping, dt),
+            supervisor,
+            shaper,
             rx_encoder: E2eState::default(),
             rx_insole: E2eState::default(),
             rx_drive: E2eState::default(),
