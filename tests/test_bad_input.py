@@ -185,13 +185,15 @@ def test_simulate_with_a_bad_scenario_file(
         (GOOD_HEADER + GOOD_ROW + "1.7,1.6,abc,200\n", [], "not a number: 'abc'"),
         ("foo,bar\n1,2\n", [], "missing column 'ankle_angle_rad'"),
         (GOOD_HEADER + GOOD_ROW, ["--sample-rate-hz", "-1"], "must be a positive, finite number"),
-        (GOOD_HEADER + GOOD_ROW, ["--sample-rate-hz", "3000000"], "not a whole number of micro"),
+        (GOOD_HEADER + GOOD_ROW, ["--sample-rate-hz", "3000000"], "sample times are whole micro"),
         (GOOD_HEADER + GOOD_ROW + GOOD_ROW, ["--body-mass", "-70", "--height", "1.8"], "body mass"),
         (GOOD_HEADER + GOOD_ROW + GOOD_ROW, ["--body-mass", "70"], "together"),
         (
-            "time_s," + GOOD_HEADER + "0," + GOOD_ROW + "0.002," + GOOD_ROW + "0.003," + GOOD_ROW,
+            "time_s,"
+            + GOOD_HEADER
+            + "".join(f"{t}," + GOOD_ROW for t in ("0", "0.001", "0.002", "0.0035", "0.0045")),
             [],
-            "uniformly",
+            "jitter tolerance",
         ),
     ],
 )

@@ -37,6 +37,8 @@ from orthosis.errors import (
     NumericalError,
     OrthosisError,
     ParameterError,
+    PlausibilityError,
+    SampleTimeError,
     ShapeError,
 )
 
@@ -57,6 +59,8 @@ __all__ = [
     "NumericalError",
     "OrthosisError",
     "ParameterError",
+    "PlausibilityError",
+    "SampleTimeError",
     "ShapeError",
     "Svf",
     "__version__",

@@ -15,6 +15,8 @@ __all__ = [
     "NumericalError",
     "OrthosisError",
     "ParameterError",
+    "PlausibilityError",
+    "SampleTimeError",
     "ShapeError",
 ]
 
@@ -45,3 +47,11 @@ class FrameError(OrthosisError, ValueError):
 
 class LogError(OrthosisError, OSError):
     """A recording or log file that is missing, truncated or corrupt."""
+
+
+class SampleTimeError(OrthosisError, ValueError):
+    """A sample time that does not increase, or jumps (``Estimator.step``/``run``, recordings)."""
+
+
+class PlausibilityError(OrthosisError, ValueError):
+    """Input values outside their physical range (angles in degrees, forces in kg, ...)."""

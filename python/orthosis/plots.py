@@ -165,3 +165,35 @@ def save_monte_carlo_figure(result: MonteCarloResult, out_dir: Path) -> list[Pat
         The files written.
     """
     return _save(monte_carlo_figure(result), Path(out_dir) / f"monte-carlo-{result.scenario.name}")
+
+
+def save_recording_figure(curves: dict[str, np.ndarray], path: Path) -> Path:
+    """Plot a recording's knee-torque estimates over time, lost samples shaded.
+
+    Parameters
+    ----------
+    curves : dict of str to ndarray
+        ``time_s``, ``id``, ``grf``, ``obs`` (decimated knee torques, N m), ``gap_start_s`` and
+        ``gap_end_s`` (the lost spans), as :func:`orthosis.io.estimate.estimate_file` keeps them.
+    path : pathlib.Path
+        The image file (its suffix picks the format: .png, .svg, .pdf).
+
+    Returns
+    -------
+    pathlib.Path
+        The file written.
+    """
+    fig = Figure(figsize=(9.0, 4.0), layout="constrained")
+    ax = fig.add_subplot()
+    for key in ("ID", "GRF", "OBS"):
+        ax.plot(curves["time_s"], curves[key.lower()], **STYLES[key])  # type: ignore[arg-type]
+    for a, b in zip(curves["gap_start_s"], curves["gap_end_s"], strict=True):
+        ax.axvspan(a, b, color="0.85", zorder=0)
+    ax.set_xlabel("time (s)")
+    ax.set_ylabel("knee torque M_K (N m)")
+    ax.set_title("knee torque estimates (grey: lost samples)")
+    ax.legend(loc="best")
+    ax.grid(alpha=0.3)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=150)
+    return path

@@ -27,7 +27,6 @@ a recording read back is bit-identical.
 from __future__ import annotations
 
 import csv
-import io
 import math
 from dataclasses import dataclass
 from pathlib import Path
@@ -36,7 +35,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from orthosis.errors import ConfigError, ShapeError
+from orthosis.errors import ShapeError
 
 #: The core's sample columns, in order, and their CSV names (radian variants).
 SAMPLE_COLUMNS: tuple[str, ...] = (
@@ -63,6 +62,7 @@ ESTIMATE_COLUMNS: tuple[str, ...] = (
     "id_valid",
     "grf_valid",
     "obs_valid",
+    "sample_lost",
 )
 
 
@@ -84,6 +84,8 @@ class Recording:
         Whether the file had shear columns.
     extra : dict of str to ndarray
         The other numeric columns (e.g. ``reference_knee_nm`` in simulated recordings).
+    lost : ndarray of bool, optional
+        ``(N,)``: samples with no row in the file (stepped with every input invalid).
     """
 
     samples: NDArray[np.float64]
@@ -92,12 +94,13 @@ class Recording:
     t0_us: int
     has_shear: bool
     extra: dict[str, NDArray[np.float64]]
+    lost: NDArray[np.bool_] | None = None
 
     @property
     def time_us(self) -> NDArray[np.int64]:
-        """Sample times, microseconds."""
+        """Sample times, microseconds (the grid ``t0 + round(k dt)``, as ``Estimator.run``)."""
         n = self.samples.shape[0]
-        return self.t0_us + np.arange(n, dtype=np.int64) * round(self.dt_s * 1e6)
+        return self.t0_us + np.rint(np.arange(n) * (self.dt_s * 1e6)).astype(np.int64)
 
 
 def _fmt(x: float) -> str:
@@ -133,133 +136,70 @@ def write_csv(path: Path, columns: dict[str, NDArray[Any]]) -> None:
         writer.writerows(zip(*conv, strict=True))
 
 
-def _read_table(path: Path) -> tuple[list[str], NDArray[np.float64]]:
-    try:
-        with Path(path).open(newline="") as fh:
-            text = fh.read()
-    except OSError as exc:
-        raise ConfigError(f"cannot read {path}: {exc.strerror}") from exc
-    except UnicodeDecodeError as exc:
-        raise ShapeError(f"{path}: not a text (CSV) file: {exc.reason}") from None
-    if text and not text.endswith(("\n", "\r")):
-        last = text.rsplit("\n", 1)[-1]
-        if last.rstrip().endswith(",") or not last.strip():
-            line = text.count("\n") + 1
-            raise ShapeError(
-                f"{path}:{line}: the last line has no line end and an empty last cell: the file "
-                "looks truncated"
-            )
-    rows = list(csv.reader(io.StringIO(text, newline="")))
-    rows = [r for r in rows if r and not (len(r) == 1 and not r[0].strip())]
-    if len(rows) < 2:
-        raise ShapeError(f"{path}: expected a header row and at least one data row")
-    header = [h.strip() for h in rows[0]]
-    if len(set(header)) != len(header):
-        raise ShapeError(f"{path}: duplicate column names in the header")
-    data = np.empty((len(rows) - 1, len(header)))
-    for i, row in enumerate(rows[1:], start=2):
-        if len(row) != len(header):
-            raise ShapeError(f"{path}:{i}: {len(row)} fields, the header has {len(header)}")
-        for j, cell in enumerate(row):
-            text = cell.strip()
-            try:
-                data[i - 2, j] = float(text) if text else math.nan
-            except ValueError:
-                raise ShapeError(
-                    f"{path}:{i}: column {header[j]!r}: not a number: {cell!r}"
-                ) from None
-    return header, data
+def read_recording(
+    path: Path,
+    sample_rate_hz: float | None = None,
+    *,
+    columns: dict[str, str] | None = None,
+    start_s: float | None = None,
+    end_s: float | None = None,
+    check: bool = True,
+    leg_weight_n: float | None = None,
+) -> Recording:
+    """Read a recording whole (CSV, OpenSim ``.mot``/``.sto`` or C3D; columns above).
 
-
-def read_recording(path: Path, sample_rate_hz: float | None = None) -> Recording:
-    """Read an encoder and insole recording (columns in the module docstring).
+    The sample period is the median interval of the timestamps (any positive rate); rows are
+    placed on that grid with jitter up to +-40 % of a period, and a longer interval is lost
+    samples, stepped invalid (see :mod:`orthosis.io.stream`). For long files,
+    ``orthosis estimate`` (:func:`orthosis.io.estimate.estimate_file`) streams instead.
 
     Parameters
     ----------
     path : pathlib.Path
-        The CSV file.
+        The file.
     sample_rate_hz : float, optional
-        Sample rate in Hz. Required without a ``time_s`` column; with one, it must agree with the
+        Sample rate in Hz. Required without a time column; with one, it must agree with the
         times (to 0.1 %).
+    columns : dict of str to str, optional
+        The file's column names to ours.
+    start_s, end_s : float, optional
+        Keep the rows in this time window (s).
+    check : bool
+        Check the physical ranges (:mod:`orthosis.io.checks`).
+    leg_weight_n : float, optional
+        The leg's share of the body weight, for the standing-load check.
 
     Returns
     -------
     Recording
-        The signals, ready for :meth:`orthosis.Estimator.run`.
+        The signals, ready for :meth:`orthosis.Estimator.run` (``t0_us=rec.t0_us``).
     """
-    if sample_rate_hz is not None and not (math.isfinite(sample_rate_hz) and sample_rate_hz > 0):
-        raise ConfigError(
-            f"--sample-rate-hz must be a positive, finite number, got {sample_rate_hz}"
-        )
-    header, data = _read_table(path)
-    col = {name: data[:, j] for j, name in enumerate(header)}
-    n = data.shape[0]
-    samples = np.zeros((n, 6))
-    valid = np.ones((n, 3), dtype=bool)
-    used = set()
-    for k, name in enumerate(SAMPLE_COLUMNS):
-        deg_name = name.replace("_rad", "_deg")
-        if name in col:
-            values = col[name]
-            used.add(name)
-        elif name.endswith("_rad") and deg_name in col:
-            values = np.radians(col[deg_name])
-            used.add(deg_name)
-        elif "shear" in name:
-            continue
-        else:
-            alt = f" or {deg_name!r}" if name.endswith("_rad") else ""
-            raise ShapeError(f"{path}: missing column {name!r}{alt}")
-        bad = ~np.isfinite(values)
-        valid[bad, _VALID_OF_COLUMN[k]] = False
-        samples[:, k] = np.where(bad, 0.0, values)
-    has_shear = "toe_shear_n" in col and "heel_shear_n" in col
-    if ("toe_shear_n" in col) != ("heel_shear_n" in col):
-        raise ShapeError(f"{path}: give both toe_shear_n and heel_shear_n, or neither")
-    for k, name in enumerate(VALID_COLUMNS):
-        if name in col:
-            flags = col[name]
-            if not np.all(np.isin(flags, (0.0, 1.0))):
-                raise ShapeError(f"{path}: column {name!r} must hold 0 or 1")
-            valid[:, k] &= flags == 1.0
-            used.add(name)
+    from orthosis.io.sources import open_source
+    from orthosis.io.stream import StreamOptions, open_stream
 
-    if "time_s" in col:
-        used.add("time_s")
-        t = col["time_s"]
-        if not np.all(np.isfinite(t)):
-            raise ShapeError(f"{path}: time_s has empty or non-numeric cells")
-        if n < 2:
-            raise ShapeError(f"{path}: need at least two rows to know the sample rate from time_s")
-        steps = np.diff(t)
-        dt = float(np.mean(steps))
-        if dt <= 0.0 or np.max(np.abs(steps - dt)) > 1e-3 * dt + 1e-9:
-            raise ShapeError(f"{path}: time_s must increase uniformly (fixed sample rate)")
-        if sample_rate_hz is not None and abs(sample_rate_hz * dt - 1.0) > 1e-3:
-            raise ConfigError(
-                f"{path}: --sample-rate-hz {sample_rate_hz} disagrees with time_s "
-                f"({1.0 / dt:.6g} Hz)"
-            )
-        dt_s = 1.0 / sample_rate_hz if sample_rate_hz is not None else dt
-        t0_us = round(float(t[0]) * 1e6)
-    else:
-        if sample_rate_hz is None:
-            raise ConfigError(f"{path}: no time_s column: give the sample rate (--sample-rate-hz)")
-        dt_s = 1.0 / sample_rate_hz
-        t0_us = 0
-    dt_us = round(dt_s * 1e6)
-    if dt_us < 1 or abs(dt_us * 1e-6 - dt_s) > 1e-4 * dt_s:
-        raise ConfigError(f"sample period {dt_s} s is not a whole number of microseconds")
-    if t0_us < 0:
-        raise ShapeError(f"{path}: time_s must not be negative")
-    extra = {name: values for name, values in col.items() if name not in used}
+    stream = open_stream(
+        open_source(path),
+        StreamOptions(
+            sample_rate_hz=sample_rate_hz,
+            columns=columns or {},
+            start_s=start_s,
+            end_s=end_s,
+            check=check,
+            leg_weight_n=leg_weight_n,
+        ),
+    )
+    blocks = list(stream)
+    if not blocks:
+        raise ShapeError(f"{path}: no rows in the time window")
+    extra_names = blocks[0].extra.keys()
     return Recording(
-        samples=samples,
-        valid=valid,
-        dt_s=dt_us * 1e-6,
-        t0_us=int(t0_us),
-        has_shear=has_shear,
-        extra=extra,
+        samples=np.concatenate([b.samples for b in blocks]),
+        valid=np.concatenate([b.valid for b in blocks]),
+        dt_s=stream.dt_s,
+        t0_us=int(stream.t0_us),
+        has_shear=stream.has_shear,
+        extra={k: np.concatenate([b.extra[k] for b in blocks]) for k in extra_names},
+        lost=np.concatenate([b.lost for b in blocks]),
     )
 
 

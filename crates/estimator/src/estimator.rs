@@ -15,6 +15,61 @@ use crate::seat::{SeatKind, SeatModel};
 use crate::svf::Svf;
 use crate::Vector2;
 
+/// How far a sample interval may stray from `dt` in [`Estimator::try_step`], as a fraction of
+/// `dt`: an interval in `(dt (1 - f), dt (1 + f)]` is one step with jitter; anything shorter or
+/// longer is refused (a lost sample is stepped with its inputs flagged invalid, not skipped).
+pub const STEP_JITTER_FRACTION: f64 = 0.5;
+
+/// Why [`Estimator::try_step`] refused a sample: its time does not follow the previous one.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum StepError {
+    /// The sample's time is not after the previous sample's.
+    TimeNotIncreasing {
+        /// The previous sample's time (us).
+        previous_us: u64,
+        /// This sample's time (us).
+        time_us: u64,
+    },
+    /// The interval to the previous sample is outside `dt` +- [`STEP_JITTER_FRACTION`].
+    TimeJump {
+        /// The previous sample's time (us).
+        previous_us: u64,
+        /// This sample's time (us).
+        time_us: u64,
+        /// The configured step, rounded to whole microseconds.
+        dt_us: u64,
+    },
+}
+
+impl core::fmt::Display for StepError {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        match *self {
+            Self::TimeNotIncreasing {
+                previous_us,
+                time_us,
+            } => write!(
+                f,
+                "sample time {time_us} us is not after the previous sample's {previous_us} us \
+                 (time must increase; reset() to start a new recording)"
+            ),
+            Self::TimeJump {
+                previous_us,
+                time_us,
+                dt_us,
+            } => write!(
+                f,
+                "sample time {time_us} us is {} us after the previous sample's {previous_us} us, \
+                 but dt is {dt_us} us (+-50 %): step lost samples with their inputs flagged \
+                 invalid, or reset() to start over",
+                time_us.saturating_sub(previous_us)
+            ),
+        }
+    }
+}
+
+#[cfg(feature = "std")]
+impl std::error::Error for StepError {}
+
 /// Configuration of the bundle. All three estimators share the body model (their "own" model,
 /// possibly mismatched against the plant), the foot and the seat built from the body's seated
 /// pose.
@@ -158,6 +213,8 @@ pub struct Estimator {
     started: bool,
     last_time_us: u64,
     dt_us: u64,
+    /// The time of the previous sample given to `step`, started or not (None after a reset).
+    previous_time_us: Option<u64>,
     calib_sum: Vector2,
     calib_count: u32,
     seat_angles: Vector2,
@@ -198,6 +255,7 @@ impl Estimator {
             started: false,
             last_time_us: 0,
             dt_us: dt_us as u64,
+            previous_time_us: None,
             calib_sum: Vector2::zeros(),
             calib_count: 0,
             seat_angles: Vector2::new(b.phi1_0, b.phi2_0),
@@ -235,6 +293,7 @@ impl Estimator {
         self.have_insole = false;
         self.started = false;
         self.last_time_us = 0;
+        self.previous_time_us = None;
         self.calib_sum = Vector2::zeros();
         self.calib_count = 0;
         let b = self.cfg.body.values();
@@ -275,6 +334,47 @@ impl Estimator {
         self.have_insole = false;
         self.started = false;
         self.last_time_us = 0;
+        self.previous_time_us = None;
+    }
+
+    /// The time of the previous sample given to [`Self::step`] (us), `None` before the first
+    /// sample and after [`Self::reset`] or [`Self::restart`].
+    pub fn previous_time_us(&self) -> Option<u64> {
+        self.previous_time_us
+    }
+
+    /// Checks that a sample at `time_us` follows the previous one by `dt` within
+    /// [`STEP_JITTER_FRACTION`] (always true for the first sample).
+    pub fn check_time(&self, time_us: u64) -> Result<(), StepError> {
+        let Some(previous_us) = self.previous_time_us else {
+            return Ok(());
+        };
+        if time_us <= previous_us {
+            return Err(StepError::TimeNotIncreasing {
+                previous_us,
+                time_us,
+            });
+        }
+        // Exact in f64 for any interval below 2^53 us (285 years).
+        let interval = (time_us - previous_us) as f64;
+        let dt = self.cfg.dt * 1e6;
+        if interval <= dt * (1.0 - STEP_JITTER_FRACTION)
+            || interval > dt * (1.0 + STEP_JITTER_FRACTION)
+        {
+            return Err(StepError::TimeJump {
+                previous_us,
+                time_us,
+                dt_us: self.dt_us,
+            });
+        }
+        Ok(())
+    }
+
+    /// One cycle after [`Self::check_time`]: refuses a sample whose time goes backwards or jumps,
+    /// leaving the state unchanged; otherwise the same as [`Self::step`].
+    pub fn try_step(&mut self, s: &Sample) -> Result<Estimates, StepError> {
+        self.check_time(s.time_us)?;
+        Ok(self.step(s))
     }
 
     /// The observer state `[phi1, phi2, w1, w2, z1, z2]`.
@@ -289,6 +389,7 @@ impl Estimator {
 
     /// One cycle. Never panics, never allocates; every output is finite.
     pub fn step(&mut self, s: &Sample) -> Estimates {
+        self.previous_time_us = Some(s.time_us);
         let ankle_ok = s.valid.ankle && s.ankle_angle_rad.is_finite();
         let knee_ok = s.valid.knee && s.knee_flexion_rad.is_finite();
         let f = &s.insole;

@@ -57,7 +57,9 @@ pub mod supervisor;
 pub mod svf;
 pub mod wire;
 
-pub use estimator::{Estimates, Estimator, EstimatorConfig, InputValidity, Sample};
+pub use estimator::{
+    Estimates, Estimator, EstimatorConfig, InputValidity, Sample, StepError, STEP_JITTER_FRACTION,
+};
 pub use grf::{FootParams, GrfEstimator};
 pub use model::Model;
 pub use observer::{Observer, ObserverConfig};

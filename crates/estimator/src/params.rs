@@ -13,6 +13,8 @@ pub enum ParamError {
     Negative(&'static str),
     /// The named value lies outside its physically meaningful range.
     OutOfRange(&'static str),
+    /// The named frequency is not below the Nyquist frequency `1 / (2 dt)` of the step.
+    AboveNyquist(&'static str),
 }
 
 impl fmt::Display for ParamError {
@@ -22,6 +24,11 @@ impl fmt::Display for ParamError {
             Self::NotPositive(n) => write!(f, "parameter `{n}` must be positive"),
             Self::Negative(n) => write!(f, "parameter `{n}` must not be negative"),
             Self::OutOfRange(n) => write!(f, "parameter `{n}` is out of its physical range"),
+            Self::AboveNyquist(n) => write!(
+                f,
+                "parameter `{n}` must be below the Nyquist frequency 1 / (2 dt) of the sample \
+                 rate: lower it, or check dt (a time in ms read as s gives a 1000 times lower rate)"
+            ),
         }
     }
 }

@@ -44,7 +44,7 @@ impl Svf {
             return Err(ParamError::NotPositive("dt"));
         }
         if cutoff_hz * dt >= 0.5 {
-            return Err(ParamError::OutOfRange("cutoff_hz"));
+            return Err(ParamError::AboveNyquist("cutoff_hz"));
         }
         let w = 2.0 * core::f64::consts::PI * cutoff_hz;
         // Augmented generator times dt, in the balanced coordinates x' = D x,
@@ -175,7 +175,7 @@ mod tests {
         );
         assert_eq!(
             Svf::new(600.0, 1e-3),
-            Err(ParamError::OutOfRange("cutoff_hz"))
+            Err(ParamError::AboveNyquist("cutoff_hz"))
         );
         assert_eq!(Svf::new(40.0, f64::NAN), Err(ParamError::NotFinite("dt")));
     }

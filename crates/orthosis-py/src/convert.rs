@@ -3,6 +3,7 @@
 use numpy::{AllowTypeChange, PyArrayLikeDyn, PyUntypedArrayMethods};
 use orthosis_estimator::Vector2;
 use pyo3::prelude::*;
+use pyo3::types::{PyDict, PyDictMethods};
 
 use crate::error::{error, shape_error};
 
@@ -42,4 +43,23 @@ pub fn finite(py: Python<'_>, name: &str, x: f64) -> PyResult<f64> {
             format!("`{name}` must be finite, got {x}"),
         ))
     }
+}
+
+/// `Name(key=value, ...)` from a `to_dict()` dict, each value by its Python repr; the entries
+/// named in `objects` are shown by the given text instead (a nested config's own repr).
+pub fn repr_from_dict(
+    name: &str,
+    d: &Bound<'_, PyDict>,
+    objects: &[(&str, String)],
+) -> PyResult<String> {
+    let mut parts = Vec::with_capacity(d.len());
+    for (k, v) in d.iter() {
+        let key: String = k.extract()?;
+        let text = match objects.iter().find(|(n, _)| *n == key) {
+            Some((_, r)) => r.clone(),
+            None => v.repr()?.to_string(),
+        };
+        parts.push(format!("{key}={text}"));
+    }
+    Ok(format!("{name}({})", parts.join(", ")))
 }

@@ -4,11 +4,12 @@ use numpy::ndarray::{Array1, Array2, Array3};
 use numpy::{AllowTypeChange, PyArray1, PyArray2, PyArray3, PyArrayLikeDyn, PyUntypedArrayMethods};
 use orthosis_estimator::grf::InsoleForces;
 use orthosis_estimator::observer::ObserverConfig;
-use orthosis_estimator::{Estimates, Estimator, EstimatorConfig, InputValidity, Sample};
+use orthosis_estimator::{Estimates, Estimator, EstimatorConfig, InputValidity, Sample, StepError};
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyDictMethods};
 
-use crate::error::{param_error, shape_error};
+use crate::convert::repr_from_dict;
+use crate::error::{error, param_error, shape_error};
 use crate::model::{seat_kind, seat_name};
 use crate::params::{PyBodyParams, PyFootParams};
 
@@ -221,6 +222,22 @@ impl PyEstimatorConfig {
         d.set_item("calibration_samples", self.0.calibration_samples)?;
         Ok(d)
     }
+
+    fn __repr__(&self, py: Python<'_>) -> PyResult<String> {
+        let body = PyBodyParams(self.0.body)
+            .into_pyobject(py)?
+            .repr()?
+            .to_string();
+        let foot = PyFootParams(self.0.foot)
+            .into_pyobject(py)?
+            .repr()?
+            .to_string();
+        repr_from_dict(
+            "EstimatorConfig",
+            &self.to_dict(py)?,
+            &[("body", body), ("foot", foot)],
+        )
+    }
 }
 
 /// One cycle's estimates; torques `(M_A, M_K)` in N m.
@@ -298,6 +315,20 @@ impl PyEstimates {
 pub struct PyEstimator {
     inner: Box<Estimator>,
     cfg: EstimatorConfig,
+    /// Where `run()` continues: the time grid's origin (us) and the next sample's index on it
+    /// (`None` after `reset()` or a `step()`).
+    grid: Option<(u64, u64)>,
+}
+
+/// `SampleTimeError` from the core's refusal of a sample time.
+fn time_error(py: Python<'_>, e: StepError) -> PyErr {
+    error(py, "SampleTimeError", e.to_string())
+}
+
+/// Sample `k` of a time grid from `origin_us` with step `dt_us` (any positive rate: the times
+/// are rounded to whole microseconds, the grid itself is not, so it does not drift).
+fn grid_time(origin_us: u64, k: u64, dt_us: f64) -> u64 {
+    origin_us + (k as f64 * dt_us).round() as u64
 }
 
 /// Builds a core sample.
@@ -331,6 +362,7 @@ impl PyEstimator {
         Ok(Self {
             inner: Box::new(inner),
             cfg,
+            grid: None,
         })
     }
 
@@ -340,16 +372,26 @@ impl PyEstimator {
         PyEstimatorConfig(self.cfg)
     }
 
-    /// Back to the state before the first sample.
+    /// Back to the state before the first sample (the next `run()` starts its time at `t0_us`).
     fn reset(&mut self) {
         self.inner.reset();
+        self.grid = None;
+    }
+
+    /// Time of the last sample stepped (us), or None before the first and after `reset()`.
+    #[getter]
+    fn last_time_us(&self) -> Option<u64> {
+        self.inner.previous_time_us()
     }
 
     /// One cycle: angles (rad), insole forces (N), validity flags; returns `Estimates`.
+    /// `time_us` must follow the previous sample's by `dt` +- 50 % (`SampleTimeError` otherwise:
+    /// a lost sample is stepped with its flags False, a new recording starts after `reset()`).
     #[pyo3(signature = (time_us, ankle_angle, knee_flexion, toe_normal, heel_normal, toe_shear, heel_shear, ankle_valid=true, knee_valid=true, insole_valid=true))]
     #[allow(clippy::too_many_arguments)]
     fn step(
         &mut self,
+        py: Python<'_>,
         time_us: u64,
         ankle_angle: f64,
         knee_flexion: f64,
@@ -360,7 +402,7 @@ impl PyEstimator {
         ankle_valid: bool,
         knee_valid: bool,
         insole_valid: bool,
-    ) -> PyEstimates {
+    ) -> PyResult<PyEstimates> {
         let s = sample(
             time_us,
             [
@@ -373,21 +415,26 @@ impl PyEstimator {
             ],
             [ankle_valid, knee_valid, insole_valid],
         );
-        PyEstimates(self.inner.step(&s))
+        let e = self.inner.try_step(&s).map_err(|e| time_error(py, e))?;
+        self.grid = None;
+        Ok(PyEstimates(e))
     }
 
     /// Batch over `samples` (N, 6) = [ankle_angle, knee_flexion, toe_normal, heel_normal,
     /// toe_shear, heel_shear] with optional `valid` (N, 3) bool [ankle, knee, insole]; row n is
-    /// at `t0_us + n * dt`. Continues from the current state (call `reset()` to start over).
+    /// at `t0_us + round(n * dt)` us (dt from the config, any positive rate). Continues from the
+    /// current state: without `t0_us` the time continues the previous call's (0 on a fresh or
+    /// reset estimator); a `t0_us` that does not follow the previous sample by dt raises
+    /// `SampleTimeError` (call `reset()` first to start a new recording).
     /// Returns a dict of arrays: time_us, id, grf, obs, disturbance (N, 2), valid (N, 3),
     /// innovation (N, 2) (rad), obs_updated (N,), state (N, 6), svf (N, 2, 3).
-    #[pyo3(signature = (samples, valid=None, t0_us=0))]
+    #[pyo3(signature = (samples, valid=None, t0_us=None))]
     fn run<'py>(
         &mut self,
         py: Python<'py>,
         samples: PyArrayLikeDyn<'py, f64, AllowTypeChange>,
         valid: Option<PyArrayLikeDyn<'py, bool, AllowTypeChange>>,
-        t0_us: u64,
+        t0_us: Option<i64>,
     ) -> PyResult<Bound<'py, PyDict>> {
         let shape = samples.shape().to_vec();
         if shape.len() != 2 || shape[1] != 6 {
@@ -417,7 +464,34 @@ impl PyEstimator {
             }
             None => None,
         };
-        let dt_us = (self.cfg.dt * 1e6).round() as u64;
+        let dt_us = self.cfg.dt * 1e6;
+        let (origin, k0) = match (t0_us, self.grid, self.inner.previous_time_us()) {
+            (Some(t), _, previous) => {
+                let t = u64::try_from(t).map_err(|_| {
+                    error(
+                        py,
+                        "ParameterError",
+                        format!("`t0_us` must be a time >= 0 us, got {t}"),
+                    )
+                })?;
+                if let Some(previous) = previous {
+                    self.inner.check_time(t).map_err(|e| {
+                        error(
+                            py,
+                            "SampleTimeError",
+                            format!(
+                                "run(t0_us={t}) does not continue the previous samples (the \
+                                 last at {previous} us): {e}; omit t0_us to continue"
+                            ),
+                        )
+                    })?;
+                }
+                (t, 0)
+            }
+            (None, Some(grid), _) => grid,
+            (None, None, Some(previous)) => (grid_time(previous, 1, dt_us), 0),
+            (None, None, None) => (0, 0),
+        };
         let mut time = Array1::<i64>::zeros(n);
         let mut id = Array2::<f64>::zeros((n, 2));
         let mut grf = Array2::<f64>::zeros((n, 2));
@@ -442,7 +516,7 @@ impl PyEstimator {
                 Some(v) => [v[[i, 0]], v[[i, 1]], v[[i, 2]]],
                 None => [true; 3],
             };
-            let t = t0_us + i as u64 * dt_us;
+            let t = grid_time(origin, k0 + i as u64, dt_us);
             let e = est.step(&sample(t, row, ok));
             time[i] = t as i64;
             for (arr, val) in [
@@ -468,6 +542,7 @@ impl PyEstimator {
                 }
             }
         }
+        self.grid = Some((origin, k0 + n as u64));
         let d = PyDict::new(py);
         d.set_item("time_us", PyArray1::from_owned_array(py, time))?;
         d.set_item("id", PyArray2::from_owned_array(py, id))?;

@@ -269,6 +269,14 @@ impl PyNodeConfig {
         d.set_item("max_frame_age_cycles", s.max_frame_age_cycles)?;
         Ok(d)
     }
+
+    fn __repr__(&self, py: Python<'_>) -> PyResult<String> {
+        let est = PyEstimatorConfig(self.0.estimator)
+            .into_pyobject(py)?
+            .repr()?
+            .to_string();
+        crate::convert::repr_from_dict("NodeConfig", &self.to_dict(py)?, &[("estimator", est)])
+    }
 }
 
 /// `repr(x)`, shortened, for error messages.

@@ -66,6 +66,9 @@ fn from_array(a: [f64; 12]) -> BodyValues {
 impl PyBodyParams {
     #[new]
     #[pyo3(signature = (m1, m2, m3, j1, j2, l1, l2, d1=0.0, d2=0.0, g=9.81, phi1_0=BodyParams::REFERENCE.phi1_0, phi2_0=BodyParams::REFERENCE.phi2_0))]
+    #[pyo3(
+        text_signature = "(m1, m2, m3, j1, j2, l1, l2, d1=0.0, d2=0.0, g=9.81, phi1_0=1.7453292519943295, phi2_0=0.08726646259971647)"
+    )]
     #[allow(clippy::too_many_arguments)]
     fn new(
         py: Python<'_>,

@@ -1,14 +1,18 @@
-"""``orthosis estimate``: the three estimators over a recorded CSV file.
+"""``orthosis estimate``: the three estimators over a recording of your own.
 
-Reads encoder and insole signals (columns in :mod:`orthosis.recording`) and writes the estimates
-as CSV.
+Reads encoder and insole signals (CSV with the columns of :mod:`orthosis.io.stream`, OpenSim
+``.mot``/``.sto``, C3D, or a CAN log through the node core), prints a summary (rows, rate, gaps,
+valid fractions, peak torques, metrics against a reference column) and writes the estimates
+(CSV, ``.sto`` or standard output) and a figure.
 """
 
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 from pathlib import Path
+from typing import Any, TextIO
 
 from orthosis.cli.app import Command, UsageError
 
@@ -24,16 +28,24 @@ def configure(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "input",
         type=Path,
-        metavar="INPUT.csv",
-        help="recorded encoder and insole signals (columns: see `orthosis.recording`)",
+        metavar="INPUT",
+        help="the recording: CSV (columns below), OpenSim .mot/.sto, C3D, or a CAN log "
+        "(.blf, .asc, candump .log)",
     )
-    p.add_argument("--out", type=Path, required=True, metavar="OUT.csv", help="estimates CSV")
+    p.add_argument(
+        "--out",
+        default=None,
+        metavar="OUT.csv|OUT.sto|-",
+        help="the estimates: CSV, OpenSim .sto, or - for standard output (default: none, only "
+        "the summary)",
+    )
     p.add_argument(
         "--sample-rate-hz",
         type=float,
         default=None,
         metavar="HZ",
-        help="sample rate; required if the input has no time_s column",
+        help="sample rate; required if the input has no time column (otherwise the median "
+        "interval of the timestamps gives it)",
     )
     p.add_argument(
         "--subject",
@@ -65,20 +77,65 @@ def configure(p: argparse.ArgumentParser) -> None:
         action="store_true",
         help="build the seat model from the seated pose measured at start-up",
     )
+    p.add_argument(
+        "--cutoff-hz",
+        type=float,
+        default=None,
+        metavar="HZ",
+        help="SVF cutoff (default 40 Hz; must be below half the sample rate)",
+    )
+    p.add_argument(
+        "--set",
+        dest="overrides",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="an estimator setting, as in a subject file: svf.cutoff_hz=20, "
+        "estimator.grf_shear=false, body.m3=30, foot.toe_m=0.16, observer.measurement_noise=[50, "
+        "50] (repeatable; the value is TOML)",
+    )
+    p.add_argument(
+        "--start", type=float, default=None, metavar="S", help="first time to estimate (s)"
+    )
+    p.add_argument("--end", type=float, default=None, metavar="S", help="last time to estimate (s)")
+    p.add_argument(
+        "--columns",
+        default=None,
+        metavar="OURS=THEIRS,...",
+        help="map the file's column names to ours, e.g. "
+        "knee_flexion_deg=KneeAngle,toe_normal_n=Fz_toe",
+    )
+    p.add_argument(
+        "--figure",
+        type=Path,
+        default=None,
+        metavar="FILE",
+        help="draw the knee estimates over time (lost samples shaded): .png, .svg or .pdf",
+    )
+    p.add_argument("--json", action="store_true", help="print the summary as JSON")
 
 
 EPILOG = """\
-input columns (header row; one row per sample at a fixed rate):
-  time_s                          s    optional; uniform; gives the rate if present
+input columns (header row; --columns maps other names onto these):
+  time_s | time_ms | time_us      s    optional; the median interval gives the rate (any rate),
+                                       jitter up to +-40 % of a period is accepted, a longer
+                                       interval is lost samples (estimated as invalid)
   ankle_angle_rad | _deg          rad  shank angle phi1 from the horizontal (90 deg upright)
   knee_flexion_rad | _deg         rad  knee flexion phi1 - phi2 (0 straight, about 95 deg seated)
   toe_normal_n, heel_normal_n     N    insole normal forces, signed
+  | normal_force_n, cop_m          N, m or the total normal force and its centre of pressure
+                                       (toward the toe from the ankle), split onto the cells
   toe_shear_n, heel_shear_n       N    optional insole shear forces (GRF without shear if absent)
+  | shear_force_n                 N    or the total shear
   ankle_valid, knee_valid,        0/1  optional validity flags; an empty or NaN cell also marks
   insole_valid                         that input invalid on its row
   other columns are ignored
+  reference_knee_nm               N m  optional: the summary adds the metrics of `simulate`
+  a column filled in < 60 % of the rows is a slower stream, interpolated linearly in time
 output columns: time_s, {id,grf,obs}_{ankle,knee}_nm, obs_disturbance_{ankle,knee}_nm,
-  {id,grf,obs}_valid   (torques in N m, M_K > 0 extends the knee)
+  {id,grf,obs}_valid, sample_lost   (torques in N m, M_K > 0 extends the knee)
+other inputs: OpenSim .mot/.sto (orthosis.io.opensim), C3D (orthosis.io.c3d), CAN logs
+  estimated through the node core (orthosis.io.canlog)
 subject: --subject FILE.toml (tables [anthropometry] body_mass_kg/height_m, [body] m1 m2 m3 j1 j2
   l1 l2 d1 d2 g phi1_0_deg phi2_0_deg, [foot] mass_kg ankle_height_m toe_m heel_m com_m,
   [estimator] seat seat_clearance_m grf_shear grf_inertia seat_calibration calibration_samples,
@@ -86,6 +143,80 @@ subject: --subject FILE.toml (tables [anthropometry] body_mass_kg/height_m, [bod
   Winter's segment tables (Biomechanics and Motor Control of Human Movement, 4th ed., 2009,
   Table 4.1 and Fig. 4.1); without either, the paper's 100 kg subject (Table 1 "Ref.").
 """
+
+
+def _spec(args: argparse.Namespace) -> Any:
+    import dataclasses
+
+    from orthosis.sim import subject as subject_module
+    from orthosis.sim.scenarios import parse_override
+    from orthosis.sim.subject import SubjectSpec, load_subject
+
+    spec = load_subject(args.subject) if args.subject is not None else SubjectSpec()
+    if (args.body_mass_kg is None) != (args.height_m is None):
+        raise UsageError("give --body-mass and --height together")
+    if args.body_mass_kg is not None:
+        spec = dataclasses.replace(spec, body_mass_kg=args.body_mass_kg, height_m=args.height_m)
+    if args.seat_calibration:
+        spec = dataclasses.replace(spec, estimator={**spec.estimator, "seat_calibration": True})
+    sections = subject_module._SECTIONS
+    for text in args.overrides:
+        key, value = parse_override(text)
+        section, _, name = key.partition(".")
+        if section not in sections or name not in sections[section]:
+            known = ", ".join(f"{s}.{k}" for s, keys in sections.items() for k in keys)
+            raise UsageError(f"--set: unknown estimator setting {key!r} (known: {known})")
+        if section == "anthropometry":
+            spec = dataclasses.replace(spec, **{name: value})
+        elif section in ("body", "foot"):
+            spec = dataclasses.replace(spec, **{section: {**getattr(spec, section), name: value}})
+        else:
+            spec = dataclasses.replace(spec, estimator={**spec.estimator, name: value})
+    return spec
+
+
+def _print_summary(doc: dict[str, Any], stream: TextIO) -> None:
+    s = doc
+    gaps = (
+        f"{s['lost_samples']} lost samples in {s['gaps']} gaps (the longest "
+        f"{s['largest_gap_samples']})"
+        if s["gaps"]
+        else "no lost samples"
+    )
+    stream.write(
+        f"estimate: {s['input']}: {s['rows']} rows, {s['samples']} samples at "
+        f"{s['rate_hz']:.6g} Hz, {gaps}\n"
+    )
+    for name, hz in s.get("resampled_columns_hz", {}).items():
+        stream.write(f"  {name}: a slower stream at {hz:.4g} Hz, interpolated linearly\n")
+    stream.write(
+        f"  GRF {'with' if s['shear'] else 'without'} shear, seat calibration "
+        f"{'on' if s['seat_calibration'] else 'off'}, SVF cutoff {s['cutoff_hz']:g} Hz\n"
+    )
+    v = s["valid_fraction"]
+    stream.write(
+        "  valid: " + ", ".join(f"{k} {100 * f:.1f} %" for k, f in v.items()) + "\n"
+    )
+    p = s["peak_knee_nm"]
+    stream.write(
+        "  peak |knee torque| while valid: "
+        + ", ".join(f"{k} {x:.2f}" for k, x in p.items())
+        + " N m\n"
+    )
+    if s.get("metrics"):
+        from orthosis.metrics import METRIC_NAMES
+
+        stream.write("  against reference_knee_nm:\n")
+        stream.write("  " + f"{'est.':<6}" + "".join(f"{m:>18}" for m in METRIC_NAMES) + "\n")
+        for est, m in s["metrics"].items():
+            cells = "".join(
+                f"{m[k]:>18.4f}" if math.isfinite(m[k]) else f"{'-':>18}" for k in METRIC_NAMES
+            )
+            stream.write(f"  {est:<6}{cells}\n")
+    if s.get("out"):
+        stream.write(f"  wrote {s['out'] if s['out'] != '-' else 'the estimates to stdout'}\n")
+    if s.get("figure"):
+        stream.write(f"  figure: {s['figure']}\n")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -102,34 +233,84 @@ def run(args: argparse.Namespace) -> int:
         Exit status.
     """
     import dataclasses
+    import json
 
-    from orthosis._core import Estimator
-    from orthosis.recording import estimate_columns, read_recording, write_csv
-    from orthosis.sim.subject import SubjectSpec, load_subject
+    from orthosis.io.stream import StreamOptions, parse_columns
 
-    spec = load_subject(args.subject) if args.subject is not None else SubjectSpec()
-    if (args.body_mass_kg is None) != (args.height_m is None):
-        raise UsageError("give --body-mass and --height together")
-    if args.body_mass_kg is not None:
-        spec = dataclasses.replace(spec, body_mass_kg=args.body_mass_kg, height_m=args.height_m)
-    if args.seat_calibration:
-        spec = dataclasses.replace(spec, estimator={**spec.estimator, "seat_calibration": True})
-    rec = read_recording(args.input, args.sample_rate_hz)
-    config = spec.config(rec.dt_s, rec.has_shear)
-    out = Estimator(config).run(rec.samples, rec.valid, t0_us=rec.t0_us)
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    write_csv(args.out, estimate_columns(out))
-    sys.stderr.write(
-        f"estimated {rec.samples.shape[0]} samples at {1.0 / rec.dt_s:g} Hz "
-        f"({'with' if config.grf_shear else 'without'} shear, seat calibration "
-        f"{'on' if config.seat_calibration else 'off'}) -> {args.out}\n"
-    )
+    spec = _spec(args)
+    body, foot = spec.body_and_foot()
+
+    def config_for(dt_s: float, has_shear: bool, cutoff_hz: float | None) -> Any:
+        s = spec
+        if cutoff_hz is not None:
+            s = dataclasses.replace(s, estimator={**s.estimator, "cutoff_hz": cutoff_hz})
+        from orthosis.io.estimate import check_cutoff
+
+        check_cutoff(
+            float(s.estimator.get("cutoff_hz", 40.0)), dt_s, args.input
+        )
+        return s.config(dt_s, has_shear)
+
+    if args.cutoff_hz is not None and not (math.isfinite(args.cutoff_hz) and args.cutoff_hz > 0):
+        raise UsageError(f"--cutoff-hz must be a positive frequency, got {args.cutoff_hz}")
+    if args.start is not None and args.end is not None and args.end <= args.start:
+        raise UsageError(f"--end {args.end} must be after --start {args.start}")
+    out = args.out
+    suffix = args.input.suffix.lower()
+    if suffix in (".blf", ".asc") or (suffix == ".log"):
+        from orthosis.io.canlog import estimate_can_log
+
+        result = estimate_can_log(
+            args.input, out, config_for=config_for, cutoff_hz=args.cutoff_hz,
+            start_s=args.start, end_s=args.end,
+        )
+    else:
+        from orthosis.io.estimate import estimate_file
+
+        leg_weight = (body.m1 + body.m2 + body.m3 + foot.mass) * body.g
+        options = StreamOptions(
+            sample_rate_hz=args.sample_rate_hz,
+            columns=parse_columns(args.columns),
+            start_s=args.start,
+            end_s=args.end,
+            toe_m=foot.toe,
+            heel_m=foot.heel,
+            leg_weight_n=leg_weight,
+        )
+        result = estimate_file(
+            args.input,
+            out,
+            config_for=config_for,
+            options=options,
+            cutoff_hz=args.cutoff_hz,
+            sto=out is not None and str(out).lower().endswith((".sto", ".mot")),
+        )
+    doc = dict(result.summary)
+    if result.metrics is not None:
+        doc["metrics"] = result.metrics
+    if args.figure is not None:
+        from orthosis.plots import save_recording_figure
+
+        doc["figure"] = str(save_recording_figure(result.figure, args.figure))
+    stream = sys.stderr if out == "-" else sys.stdout
+    if args.json:
+        stream.write(json.dumps(_json_ready(doc), indent=2) + "\n")
+    else:
+        _print_summary(doc, stream)
     return 0
+
+
+def _json_ready(x: Any) -> Any:
+    if isinstance(x, dict):
+        return {k: _json_ready(v) for k, v in x.items()}
+    if isinstance(x, float) and not math.isfinite(x):
+        return None
+    return x
 
 
 COMMAND = Command(
     name="estimate",
-    help="run the estimators over a recorded CSV file",
+    help="run the estimators over a recording (CSV, .mot/.sto, C3D, CAN log)",
     description="Estimate knee and ankle torques (ID, GRF, OBS) from recorded encoder and "
     "insole signals; writes a CSV of the estimates.",
     configure=configure,

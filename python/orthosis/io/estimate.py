@@ -1,0 +1,221 @@
+"""Estimate a recording file end to end, block by block: read, check, estimate, write, summarize.
+
+Memory does not grow with the recording's length: blocks of :data:`orthosis.io.sources.BLOCK_ROWS`
+rows are read (polars), estimated (the estimator continues across blocks) and written (polars)
+one at a time; the summary keeps running sums, the figure a decimated copy of at most
+:data:`FIGURE_POINTS` points. Only the metrics against a reference torque column keep that column
+and the three knee estimates whole (32 bytes a sample).
+"""
+
+from __future__ import annotations
+
+import math
+import warnings
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from orthosis.errors import ConfigError
+
+__all__ = ["FIGURE_POINTS", "EstimateResult", "check_cutoff", "estimate_file"]
+
+#: The most points the figure keeps per curve (decimated by a doubling stride).
+FIGURE_POINTS = 20_000
+REFERENCE_COLUMN = "reference_knee_nm"
+
+
+def check_cutoff(cutoff_hz: float, dt_s: float, path: object) -> None:
+    """Raise a ConfigError that says how to fix an SVF cutoff at or above Nyquist.
+
+    Parameters
+    ----------
+    cutoff_hz : float
+        The SVF cutoff.
+    dt_s : float
+        The recording's sample period.
+    path : object
+        The recording (for the message).
+    """
+    nyquist = 0.5 / dt_s
+    if cutoff_hz >= nyquist:
+        raise ConfigError(
+            f"{path}: the SVF cutoff {cutoff_hz:g} Hz is not below the Nyquist frequency "
+            f"{nyquist:.4g} Hz of this {1.0 / dt_s:.4g} Hz recording: give --cutoff-hz below "
+            f"{nyquist:.4g} (for example {0.4 * nyquist:.3g}), or check that time_s is in seconds"
+        )
+
+
+@dataclass
+class _Decimated:
+    stride: int = 1
+    cols: dict[str, list[NDArray[Any]]] = field(default_factory=dict)
+    count: int = 0
+    offset: int = 0
+
+    def add(self, columns: dict[str, NDArray[Any]]) -> None:
+        n = len(next(iter(columns.values())))
+        idx = np.arange((-self.offset) % self.stride, n, self.stride)
+        self.offset = (self.offset + n) % self.stride
+        for k, v in columns.items():
+            self.cols.setdefault(k, []).append(v[idx])
+        self.count += idx.size
+        if self.count > FIGURE_POINTS:
+            for k in self.cols:
+                self.cols[k] = [np.concatenate(self.cols[k])[::2]]
+            self.count = len(self.cols[next(iter(self.cols))][0])
+            self.stride *= 2
+
+    def arrays(self) -> dict[str, NDArray[Any]]:
+        return {k: np.concatenate(v) for k, v in self.cols.items()}
+
+
+@dataclass
+class EstimateResult:
+    """What :func:`estimate_file` found.
+
+    Attributes
+    ----------
+    summary : dict
+        Rows, rate, gaps, valid fractions, peak knee torques, the settings (JSON-ready).
+    figure : dict of str to ndarray
+        The decimated curves for :func:`orthosis.plots.recording_figure`.
+    metrics : dict or None
+        Per estimator, the metrics of :mod:`orthosis.metrics` against ``reference_knee_nm``.
+    """
+
+    summary: dict[str, Any]
+    figure: dict[str, NDArray[Any]]
+    metrics: dict[str, dict[str, float]] | None
+
+
+def estimate_file(
+    path: Path,
+    out: Path | str | None,
+    *,
+    config_for: Any,
+    options: Any,
+    cutoff_hz: float | None = None,
+    sto: bool = False,
+) -> EstimateResult:
+    """Estimate a CSV, ``.mot``/``.sto`` or C3D recording.
+
+    Parameters
+    ----------
+    path : pathlib.Path
+        The recording.
+    out : pathlib.Path or "-" or None
+        Where the estimates go (CSV, or ``.sto`` with ``sto``); None writes nothing.
+    config_for : callable
+        ``config_for(dt_s, has_shear, cutoff_hz) -> EstimatorConfig``.
+    options : orthosis.io.stream.StreamOptions
+        How to read the file.
+    cutoff_hz : float, optional
+        The SVF cutoff (None: the configuration's).
+    sto : bool
+        Write OpenSim's ``.sto`` instead of CSV.
+
+    Returns
+    -------
+    EstimateResult
+        Summary, figure data and metrics.
+    """
+    from orthosis._core import Estimator
+    from orthosis.io.output import AtomicOutput, BlockWriter
+    from orthosis.io.sources import open_source
+    from orthosis.io.stream import open_stream
+    from orthosis.metrics import knee_metrics
+    from orthosis.recording import estimate_columns
+
+    stream = open_stream(open_source(path), options)
+    config = config_for(stream.dt_s, stream.has_shear, cutoff_hz)
+    check_cutoff(config.cutoff_hz, stream.dt_s, path)
+    est = Estimator(config)
+    names = ("id", "grf", "obs")
+    valid_counts = np.zeros(3, dtype=np.int64)
+    peak = dict.fromkeys(names, 0.0)
+    fig = _Decimated()
+    refs: list[NDArray[Any]] = []
+    knees: dict[str, list[NDArray[Any]]] = {k: [] for k in names}
+    times: list[NDArray[Any]] = []
+    gap_spans: list[tuple[float, float]] = []
+    n_total = 0
+
+    def run(writer: BlockWriter | None) -> None:
+        nonlocal n_total
+        first = True
+        for block in stream:
+            e = est.run(block.samples, block.valid, t0_us=stream.t0_us if first else None)
+            first = False
+            cols = estimate_columns(e)
+            cols["sample_lost"] = block.lost
+            if writer is not None:
+                writer.write(cols)
+            n = block.samples.shape[0]
+            n_total += n
+            valid_counts[:] += e["valid"].sum(axis=0)
+            for key in names:
+                knee = e[key][:, 1]
+                ok = e["valid"][:, names.index(key)]
+                if ok.any():
+                    peak[key] = max(peak[key], float(np.max(np.abs(knee[ok]))))
+            t_s = e["time_us"] / 1e6
+            fig.add(
+                {
+                    "time_s": t_s,
+                    "id": e["id"][:, 1],
+                    "grf": e["grf"][:, 1],
+                    "obs": e["obs"][:, 1],
+                    "lost": block.lost,
+                }
+            )
+            if block.lost.any() and len(gap_spans) < 1000:
+                edges = np.flatnonzero(np.diff(np.concatenate(([0], block.lost.view(np.int8), [0]))))
+                for a, b in zip(edges[::2], edges[1::2], strict=True):
+                    gap_spans.append((float(t_s[a]), float(t_s[b - 1])))
+            if REFERENCE_COLUMN in block.extra:
+                refs.append(block.extra[REFERENCE_COLUMN])
+                times.append(e["time_us"])
+                for key in names:
+                    knees[key].append(e[key][:, 1])
+        if writer is not None:
+            writer.close()
+
+    if out is None:
+        run(None)
+    else:
+        with AtomicOutput(out) as fh:
+            run(BlockWriter(fh, sto=sto, name=Path(path).stem))
+    info = stream.describe()
+    summary: dict[str, Any] = {
+        "input": str(path),
+        **info,
+        "valid_fraction": {
+            k.upper(): float(valid_counts[i] / max(1, n_total)) for i, k in enumerate(names)
+        },
+        "peak_knee_nm": {k.upper(): peak[k] for k in names},
+        "shear": bool(config.grf_shear),
+        "seat_calibration": bool(config.seat_calibration),
+        "cutoff_hz": float(config.cutoff_hz),
+        "dt_s": stream.dt_s,
+        "out": None if out is None else str(out),
+    }
+    metrics = None
+    if refs:
+        ref = np.concatenate(refs)
+        t = np.concatenate(times)
+        ok = np.isfinite(ref)
+        metrics = {}
+        with warnings.catch_warnings(), np.errstate(all="ignore"):
+            warnings.simplefilter("ignore", RuntimeWarning)
+            for key in names:
+                m = knee_metrics(t[ok], ref[ok], np.concatenate(knees[key])[ok]).to_dict()
+                metrics[key.upper()] = {
+                    k: (float(v) if math.isfinite(v) else math.nan) for k, v in m.items()
+                }
+    figure = fig.arrays()
+    figure["gap_start_s"] = np.asarray([a for a, _ in gap_spans])
+    figure["gap_end_s"] = np.asarray([b for _, b in gap_spans])
+    return EstimateResult(summary=summary, figure=figure, metrics=metrics)

@@ -1,0 +1,276 @@
+"""File readers: each yields :class:`Block` s of named float64 columns, in file order.
+
+CSV is read in blocks with polars (chosen by measurement: ``make bench`` compares it with a plain
+read; pyarrow's streaming reader parsed this project's files 3-4 times slower on this machine);
+OpenSim ``.mot``/``.sto`` and C3D files are read whole (they are small: a C3D file holds minutes,
+not hours). A header's names are stripped of spaces and of a UTF-8 byte-order mark.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import math
+from collections.abc import Iterator
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from numpy.typing import NDArray
+
+from orthosis.errors import ConfigError, LogError, ShapeError
+
+__all__ = ["BLOCK_ROWS", "Block", "Source", "csv_source", "open_source"]
+
+#: Rows per block of the streaming readers.
+BLOCK_ROWS = 1 << 17
+
+
+@dataclass(frozen=True)
+class Block:
+    """Consecutive rows of a file.
+
+    Attributes
+    ----------
+    columns : dict of str to ndarray
+        Column name (the file's, stripped) to float64 values; empty cells are NaN.
+    first_line : int
+        The file line (1-based) of the block's first row, for messages.
+    """
+
+    columns: dict[str, NDArray[np.float64]]
+    first_line: int
+
+    @property
+    def rows(self) -> int:
+        """Number of rows."""
+        return len(next(iter(self.columns.values()))) if self.columns else 0
+
+
+@dataclass(frozen=True)
+class Source:
+    """A readable recording.
+
+    Attributes
+    ----------
+    path : pathlib.Path
+        The file.
+    names : tuple of str
+        Its column names.
+    blocks : iterator of Block
+        Its rows.
+    line_word : str
+        What a position is called in messages (``line`` for text files, ``row`` otherwise).
+    metadata : dict
+        Format-specific facts (OpenSim's ``inDegrees``, the C3D rates, ...).
+    """
+
+    path: Path
+    names: tuple[str, ...]
+    blocks: Iterator[Block]
+    line_word: str = "line"
+    metadata: dict[str, object] | None = None
+
+
+def _header(path: Path) -> list[str]:
+    try:
+        with Path(path).open(encoding="utf-8-sig", newline="") as fh:
+            line = fh.readline()
+    except OSError as exc:
+        raise ConfigError(f"cannot read {path}: {exc.strerror}") from exc
+    except UnicodeDecodeError as exc:
+        raise ShapeError(f"{path}: not a text (CSV) file: {exc.reason}") from None
+    names = [h.strip() for h in next(csv.reader([line]), [])]
+    if not names or names == [""]:
+        raise ShapeError(f"{path}: expected a header row and at least one data row")
+    if len(set(names)) != len(names):
+        raise ShapeError(f"{path}: duplicate column names in the header")
+    return names
+
+
+def _check_tail(path: Path) -> None:
+    """A file whose last line has no line end and an empty last cell was cut mid-write."""
+    with Path(path).open("rb") as fh:
+        fh.seek(0, io.SEEK_END)
+        size = fh.tell()
+        fh.seek(max(0, size - 4096))
+        tail = fh.read()
+    if tail and not tail.endswith((b"\n", b"\r")):
+        last = tail.rsplit(b"\n", 1)[-1]
+        if last.rstrip().endswith(b",") or not last.strip():
+            with Path(path).open("rb") as fh:
+                line = sum(chunk.count(b"\n") for chunk in iter(lambda: fh.read(1 << 20), b"")) + 1
+            raise ShapeError(
+                f"{path}:{line}: the last line has no line end and an empty last cell: the file "
+                "looks truncated"
+            )
+
+
+def _check_field_counts(path: Path, names: list[str]) -> None:
+    """Every non-blank line has as many fields as the header (polars pads a short row with nulls).
+
+    A vectorized count of the separators per line, 16 MB at a time; a mismatch is then located
+    exactly by the csv module.
+    """
+    want = len(names) - 1
+    carry = 0  # commas since the last newline of the previous block
+    line_len = 0
+    with Path(path).open("rb") as fh:
+        first = True
+        while block := fh.read(1 << 24):
+            buf = np.frombuffer(block, dtype=np.uint8)
+            newline = np.flatnonzero(buf == 10)
+            commas = np.cumsum(buf == 44)
+            if newline.size:
+                before = np.concatenate(([0], commas[newline[:-1]]))
+                per_line = commas[newline] - before
+                per_line[0] += carry
+                lengths = np.diff(np.concatenate(([-1], newline)))
+                lengths[0] += line_len
+                stripped = lengths - 1 - (buf[np.maximum(newline - 1, 0)] == 13)
+                bad = (per_line != want) & (stripped > 0)
+                if first:
+                    bad[0] = False  # the header
+                if bad.any():
+                    raise _locate_bad_cell(path, names)
+                carry = int(commas[-1] - commas[newline[-1]])
+                line_len = int(buf.size - 1 - newline[-1])
+            else:
+                carry += int(commas[-1]) if commas.size else 0
+                line_len += buf.size
+            first = False
+    if line_len > 0 and carry != want:
+        raise _locate_bad_cell(path, names)
+
+
+def _locate_bad_cell(path: Path, names: list[str]) -> ShapeError:
+    """Find the first malformed row or cell (the slow path, taken only after polars failed)."""
+    with Path(path).open(encoding="utf-8-sig", newline="") as fh:
+        reader = csv.reader(fh)
+        next(reader, None)
+        for i, row in enumerate(reader, start=2):
+            if not row or (len(row) == 1 and not row[0].strip()):
+                continue
+            if len(row) != len(names):
+                return ShapeError(f"{path}:{i}: {len(row)} fields, the header has {len(names)}")
+            for j, cell in enumerate(row):
+                text = cell.strip()
+                if text:
+                    try:
+                        float(text)
+                    except ValueError:
+                        return ShapeError(
+                            f"{path}:{i}: column {names[j]!r}: not a number: {cell!r}"
+                        )
+    return ShapeError(f"{path}: cannot parse the file as CSV")
+
+
+def csv_source(path: Path, *, block_rows: int = BLOCK_ROWS) -> Source:
+    """Open a CSV file with a header row.
+
+    Parameters
+    ----------
+    path : pathlib.Path
+        The file.
+    block_rows : int
+        Rows per block.
+
+    Returns
+    -------
+    Source
+        Its blocks, read on demand.
+    """
+    import polars as pl
+
+    path = Path(path)
+    names = _header(path)
+    _check_tail(path)
+    _check_field_counts(path, names)
+
+    def blocks() -> Iterator[Block]:
+        line = 2
+        try:
+            frames = pl.scan_csv(
+                path,
+                has_header=True,
+                new_columns=names,
+                schema_overrides={n: pl.Float64 for n in names},
+                encoding="utf8-lossy",
+            ).collect_batches(chunk_size=block_rows)
+            for df in frames:
+                if df.height == 0:
+                    continue
+                cols = {n: df.get_column(n).to_numpy().astype(np.float64, copy=False) for n in names}
+                yield Block(cols, line)
+                line += df.height
+        except pl.exceptions.PolarsError:
+            raise _locate_bad_cell(path, names) from None
+
+    return Source(path, tuple(names), blocks())
+
+
+def _read_opensim(path: Path) -> Source:
+    """An OpenSim storage file: header lines up to ``endheader``, then a tab table."""
+    try:
+        text = Path(path).read_text(encoding="utf-8-sig")
+    except OSError as exc:
+        raise ConfigError(f"cannot read {path}: {exc.strerror}") from exc
+    lines = text.splitlines()
+    meta: dict[str, object] = {}
+    try:
+        end = next(i for i, ln in enumerate(lines) if ln.strip().lower() == "endheader")
+    except StopIteration:
+        raise ShapeError(f"{path}: no 'endheader' line: not an OpenSim .mot/.sto file") from None
+    for ln in lines[:end]:
+        key, sep, value = ln.partition("=")
+        if sep:
+            meta[key.strip()] = value.strip()
+    if end + 1 >= len(lines):
+        raise ShapeError(f"{path}: no column labels after 'endheader'")
+    names = [n.strip() for n in lines[end + 1].split("\t" if "\t" in lines[end + 1] else None)]
+    rows = []
+    for i, ln in enumerate(lines[end + 2 :], start=end + 3):
+        if not ln.strip():
+            continue
+        cells = ln.split("\t" if "\t" in ln else None)
+        if len(cells) != len(names):
+            raise ShapeError(f"{path}:{i}: {len(cells)} fields, the labels line has {len(names)}")
+        try:
+            rows.append([float(c) if c.strip() else math.nan for c in cells])
+        except ValueError:
+            raise ShapeError(f"{path}:{i}: not a number in {cells!r}") from None
+    if not rows:
+        raise ShapeError(f"{path}: no data rows")
+    data = np.asarray(rows, dtype=np.float64)
+    cols = {n: data[:, j].copy() for j, n in enumerate(names)}
+    return Source(path, tuple(names), iter([Block(cols, end + 3)]), metadata=meta)
+
+
+def open_source(path: Path) -> Source:
+    """Open a recording by its extension: ``.csv`` (or any text), ``.mot``/``.sto``, ``.c3d``.
+
+    Parameters
+    ----------
+    path : pathlib.Path
+        The file.
+
+    Returns
+    -------
+    Source
+        Its blocks.
+    """
+    path = Path(path)
+    suffix = path.suffix.lower()
+    if not path.exists():
+        raise ConfigError(f"cannot read {path}: No such file or directory")
+    if suffix in (".mot", ".sto"):
+        from orthosis.io.opensim import opensim_to_ours
+
+        return opensim_to_ours(_read_opensim(path))
+    if suffix == ".c3d":
+        from orthosis.io.c3d import read_c3d
+
+        return read_c3d(path)
+    if suffix in (".blf", ".asc", ".trc") or path.name.endswith((".log",)):
+        raise LogError(f"{path}: a CAN log is estimated through the node core (orthosis.io.canlog)")
+    return csv_source(path)
