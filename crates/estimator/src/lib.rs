@@ -58,7 +58,9 @@ pub mod supervisor;
 pub mod svf;
 pub mod wire;
 
-pub use estimator::{Estimates, Estimator, EstimatorConfig, InputValidity, Sample};
+pub use estimator::{
+    Estimates, Estimator, EstimatorConfig, InputValidity, Sample, StepError, STEP_JITTER_FRACTION,
+};
 pub use grf::{FootParams, GrfEstimator};
 pub use linalg::{Matrix2, Vector2};
 pub use model::Model;
