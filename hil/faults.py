@@ -600,8 +600,9 @@ class FaultInjectingBus(can.BusABC):
 
     def _extra(self, f: _Fault, m: can.Message) -> can.Message:
         """Return `f`'s frame of another sender, received right after `m`."""
-        counter = self._send_counters.get(f.send_id, 0)
-        self._send_counters[f.send_id] = (counter + 1) % 15
+        sent = self._send_counters.get(f.send_id, 0)
+        self._send_counters[f.send_id] = sent + 1
+        counter = wire.alive_counter(sent)
         return FrameMessage(
             timestamp=m.timestamp,
             arbitration_id=f.send_id,

@@ -23,7 +23,7 @@ from typing import Any
 import numpy as np
 
 import orthosis
-from hil.rig import Record, lockstep
+from hil.rig import Record, lockstep, lockstep_record
 
 __all__ = ["FIGURE_FAULTS", "MID_RISE", "SEATED", "STANDING", "figures", "main", "render"]
 
@@ -84,8 +84,7 @@ def reaction(specs: tuple[str, ...], start: int, cycles: int = 700) -> dict[str,
         as 1 ms; None if never), ``fault``, ``command_at_stop_nm``, ``zero_ms`` (from the safe
         stop to the command being exactly zero, ms), ``max_step_nm`` (largest per-cycle change).
     """
-    with lockstep(*specs, call_cost_us=CALL_COST_US) as rig:
-        rec = rig.run(start + cycles)
+    rec = lockstep_record(*specs, cycles=start + cycles, call_cost_us=CALL_COST_US)
     deg = rec.first("state", "DEGRADED", start)
     stop = rec.first("state", "SAFE_STOP", start)
     out: dict[str, Any] = {
@@ -106,8 +105,7 @@ def reaction(specs: tuple[str, ...], start: int, cycles: int = 700) -> dict[str,
 
 def clean_run(cycles: int | None = None, seed: int | None = None) -> Record:
     """Run cop-step without a fault (to the end, or `cycles` cycles)."""
-    with lockstep(seed=seed, call_cost_us=CALL_COST_US) as rig:
-        return rig.run(cycles)
+    return lockstep_record(cycles=cycles, seed=seed, call_cost_us=CALL_COST_US)
 
 
 def loss_and_corruption(
@@ -157,8 +155,7 @@ def drift_effect(
     out = reaction(specs, start, cycles)
     end = start + cycles
     clean = clean_run(end)
-    with lockstep(*specs, call_cost_us=CALL_COST_US) as rig:
-        rec = rig.run(end)
+    rec = lockstep_record(*specs, cycles=end, call_cost_us=CALL_COST_US)
     stop = rec.first("state", "SAFE_STOP", start)
     upto = end if stop is None else stop
     d = rec.array("command_nm")[start:upto] - clean.array("command_nm")[start:upto]
@@ -168,8 +165,7 @@ def drift_effect(
 
 def re_enable_timing(specs: tuple[str, ...], at: int) -> dict[str, Any]:
     """Time a re-enable: the cycles to STANDBY and to ASSIST after the re-enable frame at `at`."""
-    with lockstep(*specs, call_cost_us=CALL_COST_US) as rig:
-        rec = rig.run()
+    rec = lockstep_record(*specs, call_cost_us=CALL_COST_US)
     standby = rec.first("state", "STANDBY", at)
     assist = rec.first("state", "ASSIST", at)
     return {
@@ -180,8 +176,7 @@ def re_enable_timing(specs: tuple[str, ...], at: int) -> dict[str, Any]:
 
 def overrun_reaction(specs: tuple[str, ...], start: int) -> dict[str, Any]:
     """Core calls over budget: the reaction time (ms) to SAFE_STOP OVERRUN."""
-    with lockstep(*specs, call_cost_us=CALL_COST_US) as rig:
-        rec = rig.run(start + 100)
+    rec = lockstep_record(*specs, cycles=start + 100, call_cost_us=CALL_COST_US)
     stop = rec.first("state", "SAFE_STOP", start)
     return {
         "safe_stop_ms": None if stop is None else stop - start + 1,

@@ -22,7 +22,8 @@ import functools
 import numpy as np
 import pytest
 from hil.faults import parse_fault
-from hil.rig import Edit, Frame, Record, lockstep, lockstep_record
+from hil.rig import Edit, Frame, Record, lockstep
+from hil.rig import lockstep_record as run
 from hil.safety import MID_RISE, SEATED, STANDING, loss_and_corruption
 
 import orthosis
@@ -38,10 +39,6 @@ AT = {DRV: 0, ENC: 1, INS: 2}
 DEGRADE_AFTER, SAFE_STOP_AFTER, RECOVER_AFTER = 4, 10, 20
 STARTUP, SELF_CHECK = 250, 50
 RAMP_RISING_CYCLES, RAMP_STATIC_CYCLES = 300, 50
-
-
-def run(*faults: str, cycles: int | None = None, **kw: object) -> Record:
-    return lockstep_record(*faults, cycles=cycles, **kw)
 
 
 @functools.lru_cache(maxsize=1)
@@ -340,7 +337,7 @@ def test_every_double_bit_flip_fails_the_crc() -> None:
                     "FaultCode": 0,
                     "TorqueSource": 2,
                 },
-                n % 15,
+                wire.alive_counter(n),
             ),
             "UNEXPECTED_ID",
         ),

@@ -47,7 +47,7 @@ def flip_bits(data: bytes, bits: list[int]) -> bytes:
 
 def operator_frame(name: str, signals: dict[str, float | int | str], counter: int) -> Frame:
     """Build a frame of the operator's (HMI) with its E2E header."""
-    return wire.frame_id(name), _core.wire_encode(name, signals, counter % 15)
+    return wire.frame_id(name), _core.wire_encode(name, signals, wire.alive_counter(counter))
 
 
 def given_to_core(frame: Frame) -> bool:

@@ -222,7 +222,7 @@ def test_a_drive_fault_stops_the_node_whatever_drive_frame_follows_it() -> None:
         sig = _core.wire_decode(DRV, drv[1])
         counter = int(sig["AliveCounter"])
         fault = (DRV, encode({**sig, "DriveState": "FAULT"}, counter))
-        enabled = (DRV, encode({**sig, "DriveState": "ENABLED"}, (counter + 1) % 15))
+        enabled = (DRV, encode({**sig, "DriveState": "ENABLED"}, wire.alive_counter(counter + 1)))
         return [enc, ins, fault, enabled]
 
     rec = lockstep_record(edit=edit)
