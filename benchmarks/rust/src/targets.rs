@@ -259,12 +259,14 @@ impl NodeUnit {
                 let counter = AliveCounter::new((k % usize::from(AliveCounter::MODULUS)) as u8)
                     .unwrap_or(AliveCounter::ZERO);
                 let enc = JointEncoder {
+                    sync_counter: Some(counter),
                     ankle_fault: false,
                     knee_fault: false,
                     ankle_angle_rad: s.ankle_angle_rad,
                     knee_flexion_rad: s.knee_flexion_rad,
                 };
                 let ins = Insole {
+                    sync_counter: Some(counter),
                     fault: false,
                     toe_normal_n: s.insole.toe_normal_n,
                     heel_normal_n: s.insole.heel_normal_n,

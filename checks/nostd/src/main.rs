@@ -98,6 +98,7 @@ fn run() -> Result<(), i32> {
 
     // The wire codec: encode a joint-encoder frame (E2E protected) and decode it back.
     let frame = Frame::JointEncoder(JointEncoder {
+        sync_counter: AliveCounter::new(3),
         ankle_fault: false,
         knee_fault: false,
         ankle_angle_rad: v.phi1_0,

@@ -13,6 +13,7 @@ use crate::observer::{EncoderMeasurement, Observer, ObserverConfig, State, STATE
 use crate::params::{BodyParams, ParamError};
 use crate::seat::{SeatKind, SeatModel};
 use crate::svf::Svf;
+pub use crate::svf::SETTLE_TIME_CONSTANTS;
 use crate::Vector2;
 
 /// Configuration of the bundle. All three estimators share the body model (their "own" model,
@@ -129,7 +130,8 @@ pub struct Estimates {
 }
 
 impl Estimates {
-    const EMPTY: Self = Self {
+    /// Before the first sample: every torque zero, every flag false.
+    pub const EMPTY: Self = Self {
         time_us: 0,
         id: Vector2::new(0.0, 0.0),
         grf: Vector2::new(0.0, 0.0),
@@ -161,7 +163,26 @@ pub struct Estimator {
     calib_sum: Vector2,
     calib_count: u32,
     seat_angles: Vector2,
+    /// Consecutive samples with both angles valid (saturating).
+    angles_run: u32,
+    /// Samples the ID estimate needs after a start or a lost angle ([`Svf::settle_samples`]).
+    id_settle: u32,
+    /// Consecutive predict-only samples of the observer (saturating).
+    predict_run: u32,
+    /// Valid samples the observer still needs after a long predict-only run.
+    obs_recover: u32,
 }
+
+/// The observer's estimate stays valid through at most this many consecutive predict-only
+/// samples (lost angles). Measured on `cop-step` mid-rise, where the torque changes fastest: the
+/// OBS knee torque drifts from the run without the gap by about 0.18 N m per lost sample (0.90 N m
+/// after 5). After a longer run it is invalid until as many valid samples as the run was long (at
+/// most [`OBS_RECOVER_MAX_SAMPLES`]) have passed: after 20 lost samples it is back within 1 N m of
+/// the run without the gap 4 samples later.
+pub const OBS_MAX_PREDICT_SAMPLES: u32 = 5;
+
+/// Upper bound of the observer's recovery window after a long predict-only run (samples).
+pub const OBS_RECOVER_MAX_SAMPLES: u32 = 100;
 
 impl Estimator {
     /// Builds the bundle; validates the configuration.
@@ -201,6 +222,10 @@ impl Estimator {
             calib_sum: Vector2::zeros(),
             calib_count: 0,
             seat_angles: Vector2::new(b.phi1_0, b.phi2_0),
+            angles_run: 0,
+            id_settle: svf.settle_samples(),
+            predict_run: 0,
+            obs_recover: 0,
         })
     }
 
@@ -237,6 +262,7 @@ impl Estimator {
         self.last_time_us = 0;
         self.calib_sum = Vector2::zeros();
         self.calib_count = 0;
+        self.clear_runs();
         let b = self.cfg.body.values();
         self.seat_angles = Vector2::new(b.phi1_0, b.phi2_0);
         if self.cfg.seat_calibration {
@@ -275,6 +301,19 @@ impl Estimator {
         self.have_insole = false;
         self.started = false;
         self.last_time_us = 0;
+        self.clear_runs();
+    }
+
+    fn clear_runs(&mut self) {
+        self.angles_run = 0;
+        self.predict_run = 0;
+        self.obs_recover = 0;
+    }
+
+    /// Samples the ID estimate needs with both angles valid, after the start or a lost angle,
+    /// before it is flagged valid (the SVF's settling, [`Svf::settle_samples`]).
+    pub fn id_settle_samples(&self) -> u32 {
+        self.id_settle
     }
 
     /// The observer state `[phi1, phi2, w1, w2, z1, z2]`.
@@ -343,6 +382,24 @@ impl Estimator {
         e.time_jump = time_jump;
         e.svf = [y1, y2];
 
+        // Settling (honest validity): ID is valid only once both angles have been valid for the
+        // SVF's settling window; the observer through a short predict-only run only, and after a
+        // long one once it has recovered.
+        if both {
+            self.angles_run = self.angles_run.saturating_add(1);
+            if self.predict_run > OBS_MAX_PREDICT_SAMPLES {
+                self.obs_recover = self.predict_run.min(OBS_RECOVER_MAX_SAMPLES);
+            } else if self.obs_recover > 0 {
+                self.obs_recover -= 1;
+            }
+            self.predict_run = 0;
+        } else {
+            self.angles_run = 0;
+            self.predict_run = self.predict_run.saturating_add(1);
+        }
+        let id_settled = self.angles_run >= self.id_settle;
+        let obs_settled = self.predict_run <= OBS_MAX_PREDICT_SAMPLES && self.obs_recover == 0;
+
         // ID (20) on the filtered angles.
         let id = self.model.inverse(
             &Vector2::new(y1.x, y2.x),
@@ -351,7 +408,7 @@ impl Estimator {
         );
         if both && id.x.is_finite() && id.y.is_finite() {
             e.id = id;
-            e.id_valid = true;
+            e.id_valid = id_settled;
         } else {
             e.id_valid = false;
         }
@@ -362,7 +419,8 @@ impl Estimator {
             if g.x.is_finite() && g.y.is_finite() {
                 e.grf = g;
                 self.have_insole = true;
-                e.grf_valid = ankle_ok;
+                // with the (27) inertia term GRF uses the SVF's acceleration too
+                e.grf_valid = ankle_ok && (!self.cfg.grf_inertia || id_settled);
             } else {
                 e.grf_valid = false;
             }
@@ -392,7 +450,7 @@ impl Estimator {
         if out.healthy && out.torque.x.is_finite() && out.torque.y.is_finite() {
             e.obs = out.torque;
             e.disturbance = out.disturbance;
-            e.obs_valid = self.have_insole;
+            e.obs_valid = self.have_insole && obs_settled;
         } else {
             e.obs_valid = false;
         }

@@ -154,6 +154,9 @@ pub struct CycleHealth {
     pub insole: InputHealth,
     /// Drive feedback run.
     pub drive: InputHealth,
+    /// Run of samples whose assist-source estimate was invalid (settling after a lost input):
+    /// counts toward DEGRADED and delays the recovery from it, never a safe stop on its own.
+    pub estimate: InputHealth,
     /// The drive reported a fault this cycle.
     pub drive_fault: bool,
     /// An e-stop frame was accepted this cycle.
@@ -329,6 +332,7 @@ impl Supervisor {
         let n = self.cfg.degrade_after;
         h.encoder.bad_cycles >= n
             || h.insole.bad_cycles >= n
+            || h.estimate.bad_cycles >= n
             || (self.cfg.require_drive_feedback && h.drive.bad_cycles >= n)
     }
 
@@ -360,7 +364,7 @@ impl Supervisor {
     /// the self-check, which counts only cycles with the command at zero).
     pub fn update(&mut self, h: &CycleHealth, command_nm: f64) -> SupervisorAction {
         self.overrun_mask = (self.overrun_mask << 1) | u64::from(h.overrun);
-        if self.all_valid(h) {
+        if self.all_valid(h) && h.estimate.bad_cycles == 0 {
             self.good_cycles = self.good_cycles.saturating_add(1);
         } else {
             self.good_cycles = 0;

@@ -14,6 +14,12 @@ use nalgebra::{Matrix3, SMatrix, Vector3};
 use crate::linalg::expm;
 use crate::params::ParamError;
 
+/// Time constants `2 / w` a transient of the SVF is given to settle before the ID estimate it
+/// feeds counts as valid again: `exp(-8) = 3.4e-4` of the transient is left. Measured on
+/// `cop-step` (40 Hz): after 1 to 50 lost ankle samples mid-rise the ID estimate is within 1 N m
+/// of the run without the gap from 9 to 61 samples after the gap, inside the 64-sample window.
+pub const SETTLE_TIME_CONSTANTS: f64 = 8.0;
+
 /// One channel of the state-variable filter.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Svf {
@@ -88,6 +94,20 @@ impl Svf {
     /// Cut-off frequency (Hz).
     pub fn cutoff_hz(&self) -> f64 {
         self.cutoff_hz
+    }
+
+    /// Samples after which a transient of the filter (its start from rest, or the error an
+    /// extrapolated input left) has decayed to `exp(-SETTLE_TIME_CONSTANTS)` of its size:
+    /// [`SETTLE_TIME_CONSTANTS`] times the slowest time constant `2 / w` of the third-order
+    /// Butterworth (poles `-w` and `-w/2 +- j w sqrt(3)/2`); 64 samples at 40 Hz and 1 kHz.
+    pub fn settle_samples(&self) -> u32 {
+        let w = 2.0 * core::f64::consts::PI * self.cutoff_hz;
+        let n = libm::ceil(SETTLE_TIME_CONSTANTS * 2.0 / w / self.dt - 1e-9);
+        if n.is_finite() && n >= 1.0 && n < f64::from(u32::MAX) {
+            n as u32
+        } else {
+            u32::MAX
+        }
     }
 
     /// Sample period (s).

@@ -44,7 +44,7 @@
 use core::fmt;
 
 /// Version of this wire contract, sent in [`EstimatorStatus::protocol_version`].
-pub const PROTOCOL_VERSION: u8 = 1;
+pub const PROTOCOL_VERSION: u8 = 2;
 /// Data length code of every frame (bytes).
 pub const DLC: u8 = 8;
 /// Length of every frame's data (bytes).
@@ -1564,9 +1564,12 @@ pub struct JointEncoder {
     pub ankle_fault: bool,
     /// The knee encoder reports a fault (byte 1 bit 5): the flexion is not to be used.
     pub knee_fault: bool,
-    /// Ankle angle `phi1` (rad); LSB 2e-7 rad, 0.75..2.4 rad.
+    /// Alive counter of the SYNC (KneeTorqueCommand) the angles were sampled on (`None`: no
+    /// SYNC seen yet; raw 15).
+    pub sync_counter: Option<AliveCounter>,
+    /// Ankle angle `phi1` (rad); LSB 4e-7 rad, 0.75..2.4 rad.
     pub ankle_angle_rad: f64,
-    /// Knee flexion `kappa = phi1 - phi2` (rad); LSB 2e-7 rad, -0.35..2.45 rad.
+    /// Knee flexion `kappa = phi1 - phi2` (rad); LSB 4e-7 rad, -0.35..2.45 rad.
     pub knee_flexion_rad: f64,
 }
 
@@ -1577,28 +1580,30 @@ impl JointEncoder {
     pub const ANKLE_FAULT: SignalSpec = int_signal("AnkleEncoderFault", 12, 1, 0, 1, &[]);
     /// Byte 1 bit 5.
     pub const KNEE_FAULT: SignalSpec = int_signal("KneeEncoderFault", 13, 1, 0, 1, &[]);
-    /// Bytes 2-4.
+    /// Bits 14-17 (15 = none).
+    pub const SYNC_COUNTER: SignalSpec = int_signal("SyncCounter", 14, 4, 0, 15, &[]);
+    /// Bits 18-40.
     pub const ANKLE_ANGLE: SignalSpec = scaled_signal(
         "AnkleAngle",
-        16,
-        24,
+        18,
+        23,
         false,
-        2e-7,
+        4e-7,
         0.0,
         (0.75, 2.4),
-        (3_750_000, 12_000_000),
+        (1_875_000, 6_000_000),
         "rad",
     );
-    /// Bytes 5-7.
+    /// Bits 41-63.
     pub const KNEE_FLEXION: SignalSpec = scaled_signal(
         "KneeFlexion",
-        40,
-        24,
+        41,
+        23,
         false,
-        2e-7,
+        4e-7,
         -0.5,
         (-0.35, 2.45),
-        (750_000, 14_750_000),
+        (375_000, 7_375_000),
         "rad",
     );
     /// The frame's description.
@@ -1613,14 +1618,21 @@ impl JointEncoder {
             ALIVE_COUNTER_SIGNAL,
             Self::ANKLE_FAULT,
             Self::KNEE_FAULT,
+            Self::SYNC_COUNTER,
             Self::ANKLE_ANGLE,
             Self::KNEE_FLEXION,
         ],
     };
 
+    fn sync_raw(&self) -> u8 {
+        self.sync_counter
+            .map_or(AliveCounter::INVALID, AliveCounter::get)
+    }
+
     fn write(&self, w: &mut Writer) -> Result<(), EncodeError> {
         w.flag(&Self::ANKLE_FAULT, self.ankle_fault);
         w.flag(&Self::KNEE_FAULT, self.knee_fault);
+        w.raw(&Self::SYNC_COUNTER, i64::from(self.sync_raw()));
         w.physical(&Self::ANKLE_ANGLE, self.ankle_angle_rad)?;
         w.physical(&Self::KNEE_FLEXION, self.knee_flexion_rad)
     }
@@ -1629,6 +1641,7 @@ impl JointEncoder {
         Ok(Self {
             ankle_fault: r.flag(&Self::ANKLE_FAULT)?,
             knee_fault: r.flag(&Self::KNEE_FAULT)?,
+            sync_counter: AliveCounter::new(r.u8(&Self::SYNC_COUNTER)?),
             ankle_angle_rad: r.physical(&Self::ANKLE_ANGLE)?,
             knee_flexion_rad: r.physical(&Self::KNEE_FLEXION)?,
         })
@@ -1638,16 +1651,18 @@ impl JointEncoder {
         SignalValues::from_array([
             f64::from(u8::from(self.ankle_fault)),
             f64::from(u8::from(self.knee_fault)),
+            f64::from(self.sync_raw()),
             self.ankle_angle_rad,
             self.knee_flexion_rad,
         ])
     }
 
     fn from_values(values: &[f64]) -> Result<Self, EncodeError> {
-        let [ankle_fault, knee_fault, ankle, knee] = take(values)?;
+        let [ankle_fault, knee_fault, sync, ankle, knee] = take(values)?;
         Ok(Self {
             ankle_fault: flag_value(&Self::ANKLE_FAULT, ankle_fault)?,
             knee_fault: flag_value(&Self::KNEE_FAULT, knee_fault)?,
+            sync_counter: AliveCounter::new(u8_value(&Self::SYNC_COUNTER, sync)?),
             ankle_angle_rad: non_finite_check(&Self::ANKLE_ANGLE, ankle)?,
             knee_flexion_rad: non_finite_check(&Self::KNEE_FLEXION, knee)?,
         })
@@ -1660,11 +1675,14 @@ impl_wire_frame!(JointEncoder);
 pub struct Insole {
     /// The insole reports a fault (byte 1 bit 4): no force is to be used.
     pub fault: bool,
+    /// Alive counter of the SYNC (KneeTorqueCommand) the forces were sampled on (`None`: no
+    /// SYNC seen yet; raw 15).
+    pub sync_counter: Option<AliveCounter>,
     /// Toe normal force `F_T,z` (N), -1200..700 N (reads tension near seat-off).
     pub toe_normal_n: f64,
     /// Heel normal force `F_H,z` (N), -200..1840 N.
     pub heel_normal_n: f64,
-    /// Toe shear force `F_T,x` (N), +-250 N.
+    /// Toe shear force `F_T,x` (N), +-250 N; LSB 0.5 N.
     pub toe_shear_n: f64,
     /// Heel shear force `F_H,x` (N), +-250 N.
     pub heel_shear_n: f64,
@@ -1675,10 +1693,12 @@ impl Insole {
     pub const ID: u16 = INSOLE_ID;
     /// Byte 1 bit 4.
     pub const FAULT: SignalSpec = int_signal("InsoleFault", 12, 1, 0, 1, &[]);
-    /// Bits 16-28.
+    /// Bits 13-16 (15 = none).
+    pub const SYNC_COUNTER: SignalSpec = int_signal("SyncCounter", 13, 4, 0, 15, &[]);
+    /// Bits 17-29.
     pub const TOE_NORMAL: SignalSpec = scaled_signal(
         "ToeNormalForce",
-        16,
+        17,
         13,
         false,
         0.25,
@@ -1687,10 +1707,10 @@ impl Insole {
         (400, 8000),
         "N",
     );
-    /// Bits 29-41.
+    /// Bits 30-42.
     pub const HEEL_NORMAL: SignalSpec = scaled_signal(
         "HeelNormalForce",
-        29,
+        30,
         13,
         false,
         0.25,
@@ -1699,16 +1719,16 @@ impl Insole {
         (0, 8160),
         "N",
     );
-    /// Bits 42-52, signed.
+    /// Bits 43-52, signed.
     pub const TOE_SHEAR: SignalSpec = scaled_signal(
         "ToeShearForce",
-        42,
-        11,
+        43,
+        10,
         true,
-        0.25,
+        0.5,
         0.0,
         (-250.0, 250.0),
-        (-1000, 1000),
+        (-500, 500),
         "N",
     );
     /// Bits 53-63, signed.
@@ -1734,6 +1754,7 @@ impl Insole {
             CRC_SIGNAL,
             ALIVE_COUNTER_SIGNAL,
             Self::FAULT,
+            Self::SYNC_COUNTER,
             Self::TOE_NORMAL,
             Self::HEEL_NORMAL,
             Self::TOE_SHEAR,
@@ -1743,6 +1764,13 @@ impl Insole {
 
     fn write(&self, w: &mut Writer) -> Result<(), EncodeError> {
         w.flag(&Self::FAULT, self.fault);
+        w.raw(
+            &Self::SYNC_COUNTER,
+            i64::from(
+                self.sync_counter
+                    .map_or(AliveCounter::INVALID, AliveCounter::get),
+            ),
+        );
         w.physical(&Self::TOE_NORMAL, self.toe_normal_n)?;
         w.physical(&Self::HEEL_NORMAL, self.heel_normal_n)?;
         w.physical(&Self::TOE_SHEAR, self.toe_shear_n)?;
@@ -1752,6 +1780,7 @@ impl Insole {
     fn read(r: &Reader) -> Result<Self, DecodeError> {
         Ok(Self {
             fault: r.flag(&Self::FAULT)?,
+            sync_counter: AliveCounter::new(r.u8(&Self::SYNC_COUNTER)?),
             toe_normal_n: r.physical(&Self::TOE_NORMAL)?,
             heel_normal_n: r.physical(&Self::HEEL_NORMAL)?,
             toe_shear_n: r.physical(&Self::TOE_SHEAR)?,
@@ -1762,6 +1791,10 @@ impl Insole {
     fn values(&self) -> SignalValues {
         SignalValues::from_array([
             f64::from(u8::from(self.fault)),
+            f64::from(
+                self.sync_counter
+                    .map_or(AliveCounter::INVALID, AliveCounter::get),
+            ),
             self.toe_normal_n,
             self.heel_normal_n,
             self.toe_shear_n,
@@ -1770,9 +1803,10 @@ impl Insole {
     }
 
     fn from_values(values: &[f64]) -> Result<Self, EncodeError> {
-        let [fault, toe_normal, heel_normal, toe_shear, heel_shear] = take(values)?;
+        let [fault, sync, toe_normal, heel_normal, toe_shear, heel_shear] = take(values)?;
         Ok(Self {
             fault: flag_value(&Self::FAULT, fault)?,
+            sync_counter: AliveCounter::new(u8_value(&Self::SYNC_COUNTER, sync)?),
             toe_normal_n: non_finite_check(&Self::TOE_NORMAL, toe_normal)?,
             heel_normal_n: non_finite_check(&Self::HEEL_NORMAL, heel_normal)?,
             toe_shear_n: non_finite_check(&Self::TOE_SHEAR, toe_shear)?,

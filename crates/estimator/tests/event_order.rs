@@ -28,6 +28,7 @@ fn counter(n: u64) -> AliveCounter {
 
 fn encoder(n: u64, ankle_fault: bool, knee_fault: bool) -> Data {
     JointEncoder {
+        sync_counter: Some(counter(n)),
         ankle_fault,
         knee_fault,
         ankle_angle_rad: ANKLE,
@@ -40,6 +41,7 @@ fn encoder(n: u64, ankle_fault: bool, knee_fault: bool) -> Data {
 
 fn insole(n: u64, fault: bool) -> Data {
     Insole {
+        sync_counter: Some(counter(n)),
         fault,
         toe_normal_n: TOE,
         heel_normal_n: HEEL,
@@ -144,44 +146,99 @@ fn a_drive_fault_acts_whatever_drive_frame_follows_it_in_the_cycle() {
     }
 }
 
+/// A second reading of the same sample (same SYNC echo, next alive counter): REPEATED.
+fn encoder_again(n: u64, alive: u64, ankle_fault: bool) -> Data {
+    JointEncoder {
+        sync_counter: Some(counter(n)),
+        ankle_fault,
+        knee_fault: false,
+        ankle_angle_rad: ANKLE,
+        knee_flexion_rad: KNEE,
+    }
+    .encode(counter(alive))
+    .unwrap()
+    .data
+}
+
+fn insole_again(n: u64, alive: u64, fault: bool) -> Data {
+    Insole {
+        sync_counter: Some(counter(n)),
+        fault,
+        toe_normal_n: TOE,
+        heel_normal_n: HEEL,
+        toe_shear_n: 0.0,
+        heel_shear_n: 0.0,
+    }
+    .encode(counter(alive))
+    .unwrap()
+    .data
+}
+
 #[test]
 fn a_sensor_fault_acts_whatever_frame_follows_it_in_the_cycle() {
-    // Two encoder frames in one cycle, the first flags the ankle: the ankle is invalid for the
-    // cycle (ID flagged, EKF predict-only), as if the flagged frame had come alone.
-    let mut node = node_after(300);
-    let n = 300;
-    let frames = [
-        (JOINT_ENCODER_ID, encoder(n, true, false)),
-        (JOINT_ENCODER_ID, encoder(n + 1, false, false)),
-        (INSOLE_ID, insole(n, true)),
-        (INSOLE_ID, insole(n + 1, false)),
-        (DRIVE_FEEDBACK_ID, drive(n, DriveState::Enabled)),
-    ];
-    let rx: Vec<RxFrame<'_>> = frames
-        .iter()
-        .map(|(id, d)| RxFrame {
-            id: u32::from(*id),
-            data: d,
-        })
-        .collect();
-    let mut v = vec![Verdict::Overflow; rx.len()];
-    let out = node.cycle(n, &rx, &mut v, 5.0, false);
-    assert_eq!(
-        v,
-        vec![
-            Verdict::Accepted,
-            Verdict::Accepted,
-            Verdict::SensorFault,
-            Verdict::Accepted,
-            Verdict::Accepted
-        ]
-    );
-    assert!(!out.inputs.ankle, "the ankle fault of the first frame acts");
-    assert!(
-        !out.inputs.insole,
-        "the insole fault of the first frame acts"
-    );
-    assert!(!out.estimates.id_valid);
+    // Two readings of one sample, the first flags the ankle (the insole): the second is a
+    // REPEATED reading of a sample the node already has, and the flag acts: the ankle (the insole)
+    // is invalid for the sample, ID flagged and the EKF predict-only.
+    for order in [false, true] {
+        let mut node = node_after(300);
+        let n = 300;
+        let mut frames = vec![
+            (JOINT_ENCODER_ID, encoder(n, true, false)),
+            (JOINT_ENCODER_ID, encoder_again(n, n + 1, false)),
+            (INSOLE_ID, insole(n, true)),
+            (INSOLE_ID, insole_again(n, n + 1, false)),
+            (DRIVE_FEEDBACK_ID, drive(n, DriveState::Enabled)),
+        ];
+        if order {
+            frames.swap(0, 1);
+            frames.swap(2, 3);
+        }
+        let rx: Vec<RxFrame<'_>> = frames
+            .iter()
+            .map(|(id, d)| RxFrame {
+                id: u32::from(*id),
+                data: d,
+            })
+            .collect();
+        let mut v = vec![Verdict::Overflow; rx.len()];
+        let out = node.cycle(n, &rx, &mut v, 5.0, false);
+        let first = [Verdict::Accepted, Verdict::Repeated];
+        let ins_first = [Verdict::SensorFault, Verdict::Repeated];
+        if !order {
+            assert_eq!(
+                v,
+                [
+                    first[0],
+                    first[1],
+                    ins_first[0],
+                    ins_first[1],
+                    Verdict::Accepted
+                ]
+            );
+            assert!(
+                !out.inputs.ankle,
+                "the ankle fault of the first reading acts"
+            );
+            assert!(
+                !out.inputs.insole,
+                "the insole fault of the first reading acts"
+            );
+            assert!(!out.estimates.id_valid);
+        } else {
+            // the unflagged reading came first: it is the sample's reading
+            assert_eq!(
+                v,
+                [
+                    Verdict::Accepted,
+                    Verdict::Repeated,
+                    Verdict::Accepted,
+                    Verdict::Repeated,
+                    Verdict::Accepted
+                ]
+            );
+            assert!(out.inputs.ankle && out.inputs.insole);
+        }
+    }
 }
 
 /// The node in a latched SAFE_STOP after an e-stop at cycle 300, its command at zero since.
@@ -421,6 +478,7 @@ fn divergence_after_innovation_cycles_consecutive_cycles_not_before() {
         let n = 300 + k;
         let mut frames = genuine(n);
         frames[0].1 = JointEncoder {
+            sync_counter: Some(counter(n)),
             ankle_fault: false,
             knee_fault: false,
             ankle_angle_rad: ANKLE + offset,

@@ -6,7 +6,9 @@
 //! The wearer sits still at the `cop-step` scenario's first sample (ankle 100 deg, knee flexion
 //! 95 deg, toe 24.6 N, heel 79.4 N), with the default estimator configuration.
 
-use orthosis_estimator::node::{Node, NodeConfig, RxFrame, Verdict, MAX_FRAMES_PER_CYCLE};
+use orthosis_estimator::node::{
+    Node, NodeConfig, RxFrame, Verdict, MAX_DELAY_HORIZON_CYCLES, MAX_FRAMES_PER_CYCLE,
+};
 use orthosis_estimator::wire::{
     decode_any, AliveCounter, DriveFeedback, DriveState, EstimatorState, FaultCode, Insole,
     JointEncoder, WireFrame, DRIVE_FEEDBACK_ID, FRAME_LEN, INSOLE_ID, JOINT_ENCODER_ID,
@@ -59,6 +61,7 @@ fn counter(n: u64) -> AliveCounter {
 
 fn encoder(n: u64, ankle: f64) -> [u8; FRAME_LEN] {
     JointEncoder {
+        sync_counter: Some(counter(n)),
         ankle_fault: false,
         knee_fault: false,
         ankle_angle_rad: ankle,
@@ -71,6 +74,7 @@ fn encoder(n: u64, ankle: f64) -> [u8; FRAME_LEN] {
 
 fn insole(n: u64) -> [u8; FRAME_LEN] {
     Insole {
+        sync_counter: Some(counter(n)),
         fault: false,
         toe_normal_n: TOE,
         heel_normal_n: HEEL,
@@ -222,27 +226,420 @@ fn angle_jump_is_implausible() {
     assert!(!out.inputs.ankle && !out.inputs.knee && out.inputs.insole);
 }
 
-#[test]
-fn frame_two_cycles_late_is_late() {
-    let mut node = node_after(300);
-    let mut v = [Verdict::Accepted; 3];
-    // cycle 300: no encoder; cycle 301: no encoder; cycle 302: the encoder frame of cycle 300
-    for n in 300..302 {
-        let g = Genuine::new(n);
-        node.cycle(n, &g.frames()[1..], &mut v[..2], 5.0, false);
+/// The wearer rising: sample `n` of a smooth sit-to-stand-like motion (the angles move by up to
+/// 1.2 rad/s, the forces with them), so that a reading used for the wrong sample shows.
+fn moving(n: u64) -> (f64, f64, f64, f64) {
+    let t = n as f64 * 1e-3;
+    let x = (t - 0.3).max(0.0);
+    (
+        ANKLE - 0.1 * (1.0 - (-x * 3.0).exp()),
+        KNEE - 0.4 * (1.0 - (-x * 3.0).exp()),
+        TOE + 40.0 * (x * 5.0).sin(),
+        HEEL + 30.0 * (x * 4.0).sin(),
+    )
+}
+
+fn moving_frames(n: u64) -> [[u8; FRAME_LEN]; 3] {
+    let (a, k, toe, heel) = moving(n);
+    let enc = JointEncoder {
+        sync_counter: Some(counter(n)),
+        ankle_fault: false,
+        knee_fault: false,
+        ankle_angle_rad: a,
+        knee_flexion_rad: k,
     }
-    let old = encoder(300, ANKLE);
-    let g = Genuine::new(302);
-    let frames = [
-        RxFrame {
-            id: u32::from(JOINT_ENCODER_ID),
-            data: &old,
-        },
-        g.frames()[1],
-        g.frames()[2],
-    ];
-    node.cycle(302, &frames, &mut v, 5.0, false);
-    assert_eq!(v, [Verdict::Late, Verdict::Accepted, Verdict::Accepted]);
+    .encode(counter(n))
+    .unwrap()
+    .data;
+    let ins = Insole {
+        sync_counter: Some(counter(n)),
+        fault: false,
+        toe_normal_n: toe,
+        heel_normal_n: heel,
+        toe_shear_n: 0.0,
+        heel_shear_n: 0.0,
+    }
+    .encode(counter(n))
+    .unwrap()
+    .data;
+    [enc, ins, drive(n)]
+}
+
+const IDS: [u16; 3] = [JOINT_ENCODER_ID, INSOLE_ID, DRIVE_FEEDBACK_ID];
+
+/// The default node with the divergence gates opened: the synthetic motion of [`moving`] is not a
+/// motion of the leg model (its forces do not fit its accelerations), and these tests are about
+/// sample time, not divergence.
+fn moving_config() -> NodeConfig {
+    let mut c = NodeConfig::default();
+    c.supervisor.max_disturbance_nm = 1e9;
+    c.supervisor.max_disturbance_rate_nm_s = 1e12;
+    c.supervisor.innovation_gate_rad = 1.0;
+    c
+}
+
+/// Runs `cycles` cycles of the moving wearer; `deliver(n)` lists, for cycle `n`, the frames
+/// received as (sample, input index 0..3). Returns the node and the estimates of every stepped
+/// sample, by sample index.
+fn run_delivered(
+    cycles: u64,
+    deliver: impl Fn(u64) -> Vec<(u64, usize)>,
+) -> (
+    Node,
+    Vec<Option<orthosis_estimator::Estimates>>,
+    Vec<Verdict>,
+) {
+    let mut node = Node::new(moving_config()).unwrap();
+    let mut per_sample = vec![None; cycles as usize];
+    let mut verdicts = Vec::new();
+    for n in 0..cycles {
+        let frames: Vec<([u8; FRAME_LEN], u16)> = deliver(n)
+            .into_iter()
+            .filter(|(s, _)| *s < cycles)
+            .map(|(s, i)| (moving_frames(s)[i], IDS[i]))
+            .collect();
+        let rx: Vec<RxFrame<'_>> = frames
+            .iter()
+            .map(|(d, id)| RxFrame {
+                id: u32::from(*id),
+                data: d,
+            })
+            .collect();
+        let mut v = vec![Verdict::Overflow; rx.len()];
+        node.cycle(n, &rx, &mut v, 5.0, false);
+        verdicts.extend(v);
+        for st in node.stepped_samples() {
+            per_sample[st.sample as usize] = Some(st.estimates);
+        }
+    }
+    (node, per_sample, verdicts)
+}
+
+fn on_time(n: u64) -> Vec<(u64, usize)> {
+    vec![(n, 0), (n, 1), (n, 2)]
+}
+
+#[test]
+fn a_late_or_reordered_reading_within_the_horizon_changes_no_estimate() {
+    let cycles = 1200;
+    let (ref_node, reference, _) = run_delivered(cycles, on_time);
+    assert_eq!(ref_node.sample_counts().lost, 0);
+    for (name, deliver) in [
+        // the encoder 2 cycles late from cycle 600 on (a latency step)
+        (
+            "latency step",
+            Box::new(|n: u64| {
+                let e = if n >= 602 {
+                    vec![(n - 2, 0usize)]
+                } else if n >= 600 {
+                    vec![]
+                } else {
+                    vec![(n, 0)]
+                };
+                [e, vec![(n, 1), (n, 2)]].concat()
+            }) as Box<dyn Fn(u64) -> Vec<(u64, usize)>>,
+        ),
+        // a constant latency of 3 cycles on every input
+        (
+            "constant latency",
+            Box::new(|n: u64| {
+                if n >= 3 {
+                    vec![(n - 3, 0), (n - 3, 1), (n, 2)]
+                } else {
+                    vec![(n, 2)]
+                }
+            }),
+        ),
+        // every 7th pair of samples swapped across cycles, and the frames of a cycle reversed
+        (
+            "reordered",
+            Box::new(|n: u64| {
+                let mut f = if n % 7 == 3 {
+                    vec![(n, 2)]
+                } else if n % 7 == 4 {
+                    vec![(n, 0), (n, 1), (n - 1, 1), (n - 1, 0), (n, 2)]
+                } else {
+                    on_time(n)
+                };
+                if n % 5 == 0 {
+                    f.reverse();
+                }
+                f
+            }),
+        ),
+    ] {
+        let (node, got, verdicts) = run_delivered(cycles, deliver);
+        assert!(
+            verdicts.iter().all(|v| *v == Verdict::Accepted),
+            "{name}: {:?}",
+            verdicts.iter().find(|v| **v != Verdict::Accepted)
+        );
+        assert_eq!(node.sample_counts().lost, 0, "{name}");
+        assert_eq!(node.supervisor().state(), EstimatorState::Assist, "{name}");
+        // every sample stepped, with exactly the estimates of the on-time run
+        let last = node.next_sample() as usize;
+        assert!(last + 5 >= cycles as usize, "{name}: stepped up to {last}");
+        for s in 0..last {
+            assert_eq!(got[s], reference[s], "{name}: sample {s}");
+        }
+    }
+}
+
+#[test]
+fn a_reading_beyond_the_horizon_is_late_and_its_sample_is_stepped_without_it() {
+    let h = u64::from(NodeConfig::default().delay_horizon_cycles);
+    // the encoder reading of sample 500 comes h + 1 cycles late, the others on time
+    let (node, got, verdicts) = run_delivered(700, |n| {
+        let mut f = vec![(n, 1), (n, 2)];
+        if n != 500 {
+            f.push((n, 0));
+        }
+        if n == 500 + h + 1 {
+            f.push((500, 0));
+        }
+        f
+    });
+    let late: Vec<_> = verdicts
+        .iter()
+        .filter(|v| **v != Verdict::Accepted)
+        .collect();
+    assert_eq!(late, vec![&Verdict::Late]);
+    assert_eq!(node.sample_counts().lost_encoder, 1);
+    assert_eq!(node.sample_counts().lost, 1);
+    let e = got[500].unwrap();
+    assert!(
+        !e.id_valid && !e.obs_updated,
+        "predict-only without the angles"
+    );
+    assert_eq!(node.supervisor().state(), EstimatorState::Assist);
+}
+
+#[test]
+fn a_second_reading_of_a_sample_is_repeated_and_an_older_one_late() {
+    let (_, _, verdicts) = run_delivered(400, |n| {
+        let mut f = if n == 310 {
+            vec![(n, 1), (n, 2)]
+        } else {
+            on_time(n)
+        };
+        if n == 300 {
+            f.push((300, 0)); // again in the same cycle
+        }
+        if n == 302 {
+            f.push((301, 1)); // again, after its sample was stepped
+        }
+        if n == 320 {
+            f.push((310, 0)); // 10 cycles old: its sample was stepped without it
+        }
+        f
+    });
+    use Verdict::*;
+    let bad: Vec<_> = verdicts.into_iter().filter(|v| *v != Accepted).collect();
+    assert_eq!(bad, vec![Repeated, Repeated, Late]);
+}
+
+#[test]
+fn silence_degrades_and_stops_h_cycles_later_than_at_h_0() {
+    let cfg = moving_config();
+    let h = u64::from(cfg.delay_horizon_cycles);
+    let (deg, stop) = (
+        u64::from(cfg.supervisor.degrade_after),
+        u64::from(cfg.supervisor.safe_stop_after),
+    );
+    for horizon in [0, h, u64::from(MAX_DELAY_HORIZON_CYCLES)] {
+        let mut c = cfg;
+        c.delay_horizon_cycles = horizon as u8;
+        let mut node = Node::new(c).unwrap();
+        let mut first = (None, None);
+        for n in 0..700u64 {
+            let f = moving_frames(n);
+            let mut rx = vec![RxFrame {
+                id: u32::from(DRIVE_FEEDBACK_ID),
+                data: &f[2],
+            }];
+            rx.push(RxFrame {
+                id: u32::from(JOINT_ENCODER_ID),
+                data: &f[0],
+            });
+            if n < 500 {
+                rx.push(RxFrame {
+                    id: u32::from(INSOLE_ID),
+                    data: &f[1],
+                });
+            }
+            let mut v = vec![Verdict::Overflow; rx.len()];
+            let out = node.cycle(n, &rx, &mut v, 5.0, false);
+            if first.0.is_none() && out.state == EstimatorState::Degraded {
+                first.0 = Some(n);
+            }
+            if first.1.is_none() && out.state == EstimatorState::SafeStop {
+                first.1 = Some(n);
+                assert_eq!(out.fault, FaultCode::InsoleTimeout);
+            }
+        }
+        // the insole's last sample is 499: sample 500 + k - 1 is the k-th lost one, stepped
+        // `horizon` cycles after its SYNC
+        assert_eq!(
+            first,
+            (
+                Some(500 + deg - 1 + horizon),
+                Some(500 + stop - 1 + horizon)
+            ),
+            "H = {horizon}"
+        );
+    }
+}
+
+#[test]
+fn a_delay_that_grows_past_the_horizon_is_a_fault_once_it_leaves_it() {
+    let h = u64::from(NodeConfig::default().delay_horizon_cycles);
+    // the encoder delay grows by one cycle every 100 cycles from cycle 300 on
+    let delay = |n: u64| n.saturating_sub(300) / 100;
+    let mut node = Node::new(moving_config()).unwrap();
+    let mut stop = None;
+    for n in 0..2000u64 {
+        let mut frames = vec![];
+        let f = moving_frames(n);
+        frames.push((f[1], INSOLE_ID));
+        frames.push((f[2], DRIVE_FEEDBACK_ID));
+        // the encoder readings whose delay makes them arrive now
+        for s in n.saturating_sub(20)..=n {
+            if s + delay(s) == n {
+                frames.push((moving_frames(s)[0], JOINT_ENCODER_ID));
+            }
+        }
+        let rx: Vec<RxFrame<'_>> = frames
+            .iter()
+            .map(|(d, id)| RxFrame {
+                id: u32::from(*id),
+                data: d,
+            })
+            .collect();
+        let mut v = vec![Verdict::Overflow; rx.len()];
+        let out = node.cycle(n, &rx, &mut v, 5.0, false);
+        if delay(n) <= h {
+            assert_ne!(
+                out.state,
+                EstimatorState::SafeStop,
+                "cycle {n}, delay {}",
+                delay(n)
+            );
+            assert_ne!(
+                out.state,
+                EstimatorState::Degraded,
+                "cycle {n}, delay {}",
+                delay(n)
+            );
+        }
+        if stop.is_none() && out.state == EstimatorState::SafeStop {
+            stop = Some((n, out.fault));
+        }
+    }
+    // the delay reaches h + 1 for the samples from 300 + 100 (h + 1) on: they are LATE
+    let first_late = 300 + 100 * (h + 1);
+    let stop_after = u64::from(NodeConfig::default().supervisor.safe_stop_after);
+    assert_eq!(
+        stop,
+        Some((first_late + stop_after - 1 + h, FaultCode::EncoderTimeout))
+    );
+}
+
+#[test]
+fn catch_up_steps_at_most_the_horizon_plus_one_samples_in_a_cycle() {
+    // everything delayed by h cycles for a while, then on time again: one cycle catches up
+    let h = u64::from(NodeConfig::default().delay_horizon_cycles);
+    let mut node = Node::new(moving_config()).unwrap();
+    let mut most = 0;
+    for n in 0..600u64 {
+        let samples: Vec<u64> = if n < 400 {
+            vec![n]
+        } else if n < 500 {
+            if n >= 400 + h {
+                vec![n - h]
+            } else {
+                vec![]
+            }
+        } else if n == 500 {
+            (500 - h..=500).collect()
+        } else {
+            vec![n]
+        };
+        let data: Vec<[[u8; FRAME_LEN]; 3]> = samples.iter().map(|s| moving_frames(*s)).collect();
+        let mut rx = vec![];
+        for d in &data {
+            rx.push(RxFrame {
+                id: u32::from(JOINT_ENCODER_ID),
+                data: &d[0],
+            });
+            rx.push(RxFrame {
+                id: u32::from(INSOLE_ID),
+                data: &d[1],
+            });
+        }
+        let drv = drive(n);
+        rx.push(RxFrame {
+            id: u32::from(DRIVE_FEEDBACK_ID),
+            data: &drv,
+        });
+        let mut v = vec![Verdict::Overflow; rx.len()];
+        let out = node.cycle(n, &rx, &mut v, 5.0, false);
+        assert!(
+            v.iter().all(|v| *v == Verdict::Accepted),
+            "cycle {n}: {v:?}"
+        );
+        most = most.max(out.samples_stepped);
+        if (400..500).contains(&n) {
+            assert_eq!(
+                out.estimate_age_cycles,
+                if n < 400 + h { n - 399 } else { h },
+                "cycle {n}"
+            );
+        }
+    }
+    assert_eq!(u64::from(most), h + 1);
+    assert_eq!(node.sample_counts().lost, 0);
+    assert_eq!(node.supervisor().state(), EstimatorState::Assist);
+}
+
+#[test]
+fn a_held_command_never_grows() {
+    // the insole goes silent mid-motion: while the samples wait for it (h cycles) and while
+    // they are lost, the command holds with a magnitude that does not grow
+    let mut node = Node::new(moving_config()).unwrap();
+    let mut last = 0.0f64;
+    for n in 0..560u64 {
+        let f = moving_frames(n);
+        let mut rx = vec![
+            RxFrame {
+                id: u32::from(JOINT_ENCODER_ID),
+                data: &f[0],
+            },
+            RxFrame {
+                id: u32::from(DRIVE_FEEDBACK_ID),
+                data: &f[2],
+            },
+        ];
+        if n < 520 {
+            rx.push(RxFrame {
+                id: u32::from(INSOLE_ID),
+                data: &f[1],
+            });
+        }
+        let mut v = vec![Verdict::Overflow; rx.len()];
+        let out = node.cycle(n, &rx, &mut v, 5.0, false);
+        if n >= 520 {
+            assert!(out.held, "cycle {n}");
+            assert!(
+                out.command_nm.abs() <= last.abs() + 1e-12,
+                "cycle {n}: {} after {last}",
+                out.command_nm
+            );
+        } else if n > 300 {
+            assert!(!out.held, "cycle {n}");
+        }
+        last = out.command_nm;
+    }
+    assert!(last.abs() > 0.0 || node.supervisor().state() == EstimatorState::SafeStop);
 }
 
 #[test]

@@ -16,6 +16,7 @@ fn healthy() -> CycleHealth {
         encoder: InputHealth::default(),
         insole: InputHealth::default(),
         drive: InputHealth::default(),
+        estimate: InputHealth::default(),
         drive_fault: false,
         estop: false,
         re_enable: false,

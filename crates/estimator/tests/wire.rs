@@ -518,12 +518,13 @@ fn pinned_drive_feedback() {
 #[test]
 fn pinned_joint_encoder() {
     let f = JointEncoder {
+        sync_counter: AliveCounter::new(3),
         ankle_fault: false,
         knee_fault: false,
         ankle_angle_rad: 1.7453292,
         knee_flexion_rad: 1.6580628,
     };
-    let d = pinned(&f, 1, [0x3C, 0x01, 0x76, 0x28, 0x85, 0xAA, 0xA5, 0xA4]);
+    let d = pinned(&f, 1, [0x64, 0xC1, 0xEC, 0x50, 0x0A, 0xAB, 0xA5, 0xA4]);
     assert_close(
         d.ankle_angle_rad,
         f.ankle_angle_rad,
@@ -537,12 +538,13 @@ fn pinned_joint_encoder() {
     assert!(!d.ankle_fault && !d.knee_fault);
 
     let f = JointEncoder {
+        sync_counter: AliveCounter::new(3),
         ankle_fault: true,
         knee_fault: true,
         ankle_angle_rad: 1.5707964,
         knee_flexion_rad: -0.0123456,
     };
-    let d = pinned(&f, 10, [0x3E, 0x3A, 0x9E, 0xD7, 0x77, 0x80, 0x34, 0x25]);
+    let d = pinned(&f, 10, [0x0E, 0xFA, 0x3C, 0xAF, 0xEF, 0x80, 0x34, 0x25]);
     assert_close(
         d.ankle_angle_rad,
         f.ankle_angle_rad,
@@ -559,24 +561,26 @@ fn pinned_joint_encoder() {
 #[test]
 fn pinned_insole() {
     let f = Insole {
+        sync_counter: AliveCounter::new(3),
         fault: false,
         toe_normal_n: -905.5,
         heel_normal_n: 1467.25,
-        toe_shear_n: 111.75,
+        toe_shear_n: 111.5,
         heel_shear_n: -177.0,
     };
-    // Every value lies on the 0.25 N grid: the decode is exact.
-    let d = pinned(&f, 11, [0xAC, 0x0B, 0x2A, 0xA6, 0x41, 0xFF, 0x86, 0xA7]);
+    // Every value lies on its signal's grid (0.25 N, 0.5 N for the toe shear): the decode is exact.
+    let d = pinned(&f, 11, [0x25, 0x6B, 0x54, 0x4C, 0x83, 0xFE, 0x86, 0xA7]);
     assert_eq!(d, f);
 
     let f = Insole {
+        sync_counter: AliveCounter::new(3),
         fault: true,
         toe_normal_n: 24.5,
         heel_normal_n: 79.5,
-        toe_shear_n: -2.75,
+        toe_shear_n: -2.5,
         heel_shear_n: -9.5,
     };
-    let d = pinned(&f, 6, [0x40, 0x16, 0xB2, 0xD4, 0x8B, 0xD4, 0x5F, 0xFB]);
+    let d = pinned(&f, 6, [0xC3, 0x76, 0x64, 0xA9, 0x17, 0xD9, 0x5F, 0xFB]);
     assert_eq!(d, f);
 }
 
@@ -590,7 +594,7 @@ fn pinned_estimator_status() {
         deadline_misses: 2,
         re_enable_ack: 7,
     };
-    let d = pinned(&f, 12, [0x90, 0x3C, 0x00, 0x01, 0x01, 0x02, 0x02, 0x07]);
+    let d = pinned(&f, 12, [0x2E, 0x3C, 0x00, 0x02, 0x01, 0x02, 0x02, 0x07]);
     assert_eq!(d, f);
 }
 
@@ -600,6 +604,7 @@ fn pinned_estimator_status() {
 
 fn encoder_frame(ctr: u8) -> [u8; 8] {
     JointEncoder {
+        sync_counter: AliveCounter::new(3),
         ankle_fault: false,
         knee_fault: false,
         ankle_angle_rad: 1.6,
@@ -733,6 +738,7 @@ fn protect_keeps_the_high_nibble() {
 #[test]
 fn encode_clamps_and_reports_and_rejects_non_finite() {
     let enc = JointEncoder {
+        sync_counter: AliveCounter::new(3),
         ankle_fault: false,
         knee_fault: false,
         ankle_angle_rad: 3.0,
@@ -745,7 +751,7 @@ fn encode_clamps_and_reports_and_rejects_non_finite() {
     let d = JointEncoder::decode(0x100, 8, &enc.data).unwrap();
     assert_eq!(
         d.ankle_angle_rad,
-        JointEncoder::ANKLE_ANGLE.physical(12_000_000)
+        JointEncoder::ANKLE_ANGLE.physical(6_000_000)
     );
     assert!((d.ankle_angle_rad - 2.4).abs() < 1e-12);
     assert!((d.knee_flexion_rad + 0.35).abs() < 1e-12);
@@ -774,6 +780,7 @@ fn encode_clamps_and_reports_and_rejects_non_finite() {
             })
         );
         let ins = Insole {
+            sync_counter: AliveCounter::new(3),
             fault: false,
             toe_normal_n: 0.0,
             heel_normal_n: 0.0,
@@ -874,6 +881,7 @@ fn decode_rejects_bad_frames() {
     ));
     // Toe normal force raw 8191 (747.75 N) is above the DBC maximum 700 N.
     let mut ins = Insole {
+        sync_counter: AliveCounter::new(3),
         fault: false,
         toe_normal_n: 0.0,
         heel_normal_n: 0.0,
@@ -985,7 +993,7 @@ proptest! {
         k in in_range(&JointEncoder::KNEE_FLEXION),
         af in any::<bool>(), kf in any::<bool>(), c in alive(),
     ) {
-        let f = JointEncoder { ankle_fault: af, knee_fault: kf, ankle_angle_rad: a, knee_flexion_rad: k };
+        let f = JointEncoder { ankle_fault: af, knee_fault: kf, sync_counter: Some(c), ankle_angle_rad: a, knee_flexion_rad: k };
         let enc = f.encode(c).unwrap();
         prop_assert!(!enc.is_saturated());
         let mut rx = E2eState::default();
@@ -1003,13 +1011,19 @@ proptest! {
         ts in in_range(&Insole::TOE_SHEAR), hs in in_range(&Insole::HEEL_SHEAR),
         fault in any::<bool>(), c in alive(),
     ) {
-        let f = Insole { fault, toe_normal_n: tn, heel_normal_n: hn, toe_shear_n: ts, heel_shear_n: hs };
+        let f = Insole { fault, sync_counter: Some(c), toe_normal_n: tn, heel_normal_n: hn, toe_shear_n: ts, heel_shear_n: hs };
         let enc = f.encode(c).unwrap();
         prop_assert!(!enc.is_saturated());
         let d = Insole::decode(0x110, 8, &enc.data).unwrap();
-        for (x, y) in [(d.toe_normal_n, tn), (d.heel_normal_n, hn), (d.toe_shear_n, ts), (d.heel_shear_n, hs)] {
-            prop_assert!((x - y).abs() <= 0.125 + 1e-9);
+        for (x, y, lsb) in [
+            (d.toe_normal_n, tn, Insole::TOE_NORMAL.factor),
+            (d.heel_normal_n, hn, Insole::HEEL_NORMAL.factor),
+            (d.toe_shear_n, ts, Insole::TOE_SHEAR.factor),
+            (d.heel_shear_n, hs, Insole::HEEL_SHEAR.factor),
+        ] {
+            prop_assert!((x - y).abs() <= lsb / 2.0 + 1e-9);
         }
+        prop_assert_eq!(d.sync_counter, Some(c));
         prop_assert_eq!(d.fault, fault);
     }
 

@@ -27,6 +27,12 @@ pub struct NodeConfig {
     pub supervisor: SupervisorConfig,
     /// Command limits.
     pub shaping: ShapingConfig,
+    /// Delay horizon `H` (cycles, 0..=[`super::MAX_DELAY_HORIZON_CYCLES`]): a sample waits up to `H`
+    /// cycles after its SYNC for its readings; within it a late or reordered frame costs
+    /// latency, not accuracy; a reading that comes later is LATE and the sample is stepped
+    /// without it (predict-only for angles, hold for forces). 0 steps every sample in its own
+    /// cycle.
+    pub delay_horizon_cycles: u8,
 }
 
 impl Default for NodeConfig {
@@ -37,6 +43,7 @@ impl Default for NodeConfig {
             source: AssistSource::Obs,
             supervisor: SupervisorConfig::default(),
             shaping: ShapingConfig::default(),
+            delay_horizon_cycles: 5,
         }
     }
 }

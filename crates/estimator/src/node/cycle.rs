@@ -1,22 +1,34 @@
-//! The per-cycle call: the sample of the cycle, the estimator step, the divergence gates,
-//! supervision, the assist law and the command shaping, and the transmit frames.
+//! The per-cycle call: stepping the samples that are complete or leave the delay horizon, the
+//! divergence gates, supervision, the assist law and the command shaping, and the transmit frames.
 
 use super::rx::{input_cause, CounterClock, Pending};
+use super::samples::{
+    InputBuffer, SampleCounts, SteppedLog, SteppedSample, SyncRing, MAX_DELAY_HORIZON_CYCLES,
+    MAX_STEPS_PER_CYCLE,
+};
 use super::{
     AssistSource, CycleOutput, Node, NodeConfig, RxFrame, Verdict, VerdictCounts,
     MAX_FRAMES_PER_CYCLE, STATUS_EVERY_CYCLES,
 };
-use crate::estimator::{Estimator, InputValidity, Sample};
+use crate::estimator::{Estimates, Estimator, InputValidity, Sample};
 use crate::grf::InsoleForces;
 use crate::linalg::is_positive_definite;
 use crate::observer::STATE_DIM;
 use crate::params::ParamError;
-use crate::supervisor::{CycleHealth, InputHealth, Shaper, Supervisor, SupervisorAction};
+use crate::supervisor::{
+    CycleHealth, InputCause, InputHealth, Shaper, Supervisor, SupervisorAction,
+};
 use crate::wire::{
-    AliveCounter, CommandMode, E2eState, EstimatorState, EstimatorStatus, Insole, JointEncoder,
+    AliveCounter, CommandMode, E2eState, EstimatorState, EstimatorStatus, FaultCode,
     KneeTorqueCommand, TorqueSource, WireFrame, FRAME_LEN, PROTOCOL_VERSION,
 };
-use crate::Vector2;
+
+/// What stepping one sample gave.
+struct Step {
+    /// Every input valid and the source estimate valid: the command may follow it.
+    fresh: bool,
+    source_nm: f64,
+}
 
 impl Node {
     /// Builds the node; validates the configuration.
@@ -44,30 +56,51 @@ impl Node {
             // the command frame carries +-300 N m
             return Err(ParamError::OutOfRange("hard_limit_nm"));
         }
+        if cfg.delay_horizon_cycles > MAX_DELAY_HORIZON_CYCLES {
+            return Err(ParamError::OutOfRange("delay_horizon_cycles"));
+        }
         let estimator = Estimator::new(cfg.estimator)?;
         let dt = cfg.estimator.dt;
         let b = cfg.estimator.body.values();
         let body_weight_n = (b.m1 + b.m2 + b.m3 + cfg.estimator.foot.mass_kg) * b.g;
+        let shaper = Shaper::new(cfg.shaping, dt);
+        // The first SYNC: an OFF command at zero, counter 0.
+        let first = KneeTorqueCommand {
+            mode: CommandMode::Off,
+            setpoint_nm: 0.0,
+            torque_limit_nm: shaper.active_limit_nm(),
+            fault: FaultCode::None,
+            source: TorqueSource::None,
+        };
+        let sync_frame = first
+            .encode(AliveCounter::ZERO)
+            .map_or([0; FRAME_LEN], |e| e.data);
         Ok(Self {
             cfg,
             estimator,
             supervisor: Supervisor::new(cfg.supervisor, dt),
-            shaper: Shaper::new(cfg.shaping, dt),
-            rx_encoder: E2eState::default(),
-            rx_insole: E2eState::default(),
+            shaper,
             rx_drive: E2eState::default(),
             rx_estop: E2eState::default(),
             rx_limit: E2eState::default(),
             rx_re_enable: E2eState::default(),
-            clock_encoder: CounterClock::EMPTY,
-            clock_insole: CounterClock::EMPTY,
             clock_drive: CounterClock::EMPTY,
-            tx_command: AliveCounter::ZERO,
+            sync: SyncRing::EMPTY,
+            encoder_buf: InputBuffer::EMPTY,
+            insole_buf: InputBuffer::EMPTY,
+            next_sample: 0,
+            first_cycle: true,
+            stepped: SteppedLog::EMPTY,
+            sample_counts: SampleCounts::default(),
+            sync_frame,
+            sync_counter: AliveCounter::ZERO,
+            tx_command: AliveCounter::ZERO.next(),
             tx_status: AliveCounter::ZERO,
             health: CycleHealth {
                 encoder: InputHealth::default(),
                 insole: InputHealth::default(),
                 drive: InputHealth::default(),
+                estimate: InputHealth::default(),
                 drive_fault: false,
                 estop: false,
                 re_enable: false,
@@ -88,7 +121,36 @@ impl Node {
             deadline_misses: 0,
             body_weight_n,
             last_flexion_rad: f64::NAN,
+            last_estimates: Estimates::EMPTY,
+            last_sample: None,
+            last_inputs: InputValidity {
+                ankle: false,
+                knee: false,
+                insole: false,
+            },
+            held_source_nm: 0.0,
         })
+    }
+
+    /// The KneeTorqueCommand frame to send at the start of the next cycle: the SYNC its sensors
+    /// sample on. Before the first cycle it is an OFF command at zero.
+    pub fn sync_frame(&self) -> [u8; FRAME_LEN] {
+        self.sync_frame
+    }
+
+    /// The samples stepped in the last cycle, in sample order.
+    pub fn stepped_samples(&self) -> impl Iterator<Item = &SteppedSample> {
+        (0..self.stepped.len()).filter_map(|i| self.stepped.get(i))
+    }
+
+    /// Running totals of the samples stepped and lost.
+    pub fn sample_counts(&self) -> &SampleCounts {
+        &self.sample_counts
+    }
+
+    /// The next sample the estimator will step.
+    pub fn next_sample(&self) -> u64 {
+        self.next_sample
     }
 
     /// The configuration.
@@ -123,6 +185,12 @@ impl Node {
         last_call_us: f64,
         missed_deadline: bool,
     ) -> CycleOutput {
+        // SYNC `cycle` went out at the start of this cycle: the last command frame.
+        if self.first_cycle {
+            self.first_cycle = false;
+            self.next_sample = cycle;
+        }
+        self.sync.record(cycle, self.sync_counter);
         let mut p = Pending::EMPTY;
         for (i, f) in frames.iter().enumerate() {
             let v = if i < MAX_FRAMES_PER_CYCLE {
@@ -144,74 +212,26 @@ impl Node {
             self.deadline_misses = self.deadline_misses.wrapping_add(1);
         }
 
-        // The sample of this cycle.
-        let dt_us = libm::round(self.cfg.estimator.dt * 1e6) as u64;
-        let (ankle_ok, knee_ok) = match p.encoder {
-            Some(_) if !p.encoder_fault => p.encoder_sensor_ok,
-            _ => (false, false),
-        };
-        let insole_ok = p.insole.is_some() && !p.insole_fault;
-        let enc = p.encoder.unwrap_or(JointEncoder {
-            ankle_fault: true,
-            knee_fault: true,
-            ankle_angle_rad: 0.0,
-            knee_flexion_rad: 0.0,
-        });
-        let ins = p.insole.unwrap_or(Insole {
-            fault: true,
-            toe_normal_n: 0.0,
-            heel_normal_n: 0.0,
-            toe_shear_n: 0.0,
-            heel_shear_n: 0.0,
-        });
-        let sample = Sample {
-            time_us: cycle.wrapping_mul(dt_us),
-            ankle_angle_rad: enc.ankle_angle_rad,
-            knee_flexion_rad: enc.knee_flexion_rad,
-            insole: InsoleForces {
-                toe_normal_n: ins.toe_normal_n,
-                heel_normal_n: ins.heel_normal_n,
-                toe_shear_n: ins.toe_shear_n,
-                heel_shear_n: ins.heel_shear_n,
-            },
-            valid: InputValidity {
-                ankle: ankle_ok,
-                knee: knee_ok,
-                insole: insole_ok,
-            },
-        };
-        if ankle_ok && knee_ok {
-            self.last_angles = Some((
-                Vector2::new(enc.ankle_angle_rad, enc.knee_flexion_rad),
-                cycle,
-            ));
-            self.last_flexion_rad = enc.knee_flexion_rad;
-        }
-        let est = self.estimator.step(&sample);
-
-        // Divergence gates (DESIGN.md section 8).
+        // Step every sample that is complete, or leaves the delay horizon, in sample order.
+        let horizon = u64::from(self.cfg.delay_horizon_cycles);
+        self.stepped.clear();
         let mut divergence = false;
-        if est.obs_updated {
-            let worst = libm::fabs(est.innovation.x).max(libm::fabs(est.innovation.y));
-            if worst > self.cfg.supervisor.innovation_gate_rad {
-                self.innovation_run = self.innovation_run.saturating_add(1);
-            } else {
-                self.innovation_run = 0;
+        let mut newest: Option<Step> = None;
+        for _ in 0..MAX_STEPS_PER_CYCLE {
+            let s = self.next_sample;
+            if s > cycle {
+                break;
             }
-        }
-        if self.innovation_run >= self.cfg.supervisor.innovation_cycles {
-            divergence = true;
-        }
-        let z = est.disturbance;
-        if libm::fabs(z.x).max(libm::fabs(z.y)) > self.cfg.supervisor.max_disturbance_nm {
-            divergence = true;
-        }
-        if let Some(zp) = self.last_disturbance {
-            let rate = (z - zp).abs().max() / self.cfg.estimator.dt;
-            if rate > self.cfg.supervisor.max_disturbance_rate_nm_s {
-                divergence = true;
+            let enc = self.encoder_buf.get(s).is_some();
+            let ins = self.insole_buf.get(s).is_some();
+            if !(enc && ins) && cycle - s < horizon {
+                break; // wait for the rest of it
             }
+            newest = Some(self.step_sample(s, &mut divergence));
+            self.next_sample = s.saturating_add(1);
         }
+        let samples_stepped = self.stepped.len() as u8;
+
         // Finite state; covariance symmetric (the Cholesky test reads one triangle only) and
         // positive definite.
         let cov = self.estimator.covariance();
@@ -225,9 +245,6 @@ impl Node {
         let observer_finite = symmetric
             && is_positive_definite(cov)
             && self.estimator.state().iter().all(|x| x.is_finite());
-        if est.obs_valid {
-            self.last_disturbance = Some(z);
-        }
 
         // Drive.
         if let Some(d) = p.drive {
@@ -236,9 +253,6 @@ impl Node {
         let drive_fault = p.drive_fault;
 
         let h = &mut self.health;
-        h.encoder
-            .record(input_cause(ankle_ok && knee_ok, p.encoder_worst));
-        h.insole.record(input_cause(insole_ok, p.insole_worst));
         h.drive
             .record(input_cause(p.drive.is_some(), p.drive_worst));
         h.drive_fault = drive_fault;
@@ -263,6 +277,7 @@ impl Node {
                 self.last_disturbance = None;
                 self.innovation_run = 0;
                 self.last_angles = None;
+                self.held_source_nm = 0.0;
             }
             SupervisorAction::Enabled => {
                 self.shaper.reset_limit();
@@ -270,15 +285,27 @@ impl Node {
             }
         }
 
-        // Assist law and shaping.
-        let source_nm = match self.cfg.source {
-            AssistSource::Id => est.id.y,
-            AssistSource::Grf => est.grf.y,
-            AssistSource::Obs => est.obs.y,
+        // Assist law and shaping: the command follows the newest fresh sample; otherwise it holds
+        // the last fresh source torque, with a magnitude that does not grow.
+        let fresh = newest.as_ref().is_some_and(|n| n.fresh);
+        let source_nm = match &newest {
+            Some(n) => n.source_nm,
+            None => self.source_of(&self.last_estimates).0,
         };
+        if fresh {
+            self.held_source_nm = source_nm;
+        }
         let a = self.cfg.assist_ratio;
         let state = self.supervisor.state();
-        let target = a / (1.0 + a) * source_nm * self.supervisor.gain();
+        let mut target = a / (1.0 + a) * self.held_source_nm * self.supervisor.gain();
+        if !fresh {
+            let prev = self.shaper.command_nm();
+            target = if target * prev > 0.0 {
+                libm::copysign(libm::fabs(target).min(libm::fabs(prev)), prev)
+            } else {
+                0.0
+            };
+        }
         let command_nm = match state {
             EstimatorState::SafeStop => self.shaper.shape(
                 0.0,
@@ -319,6 +346,9 @@ impl Node {
         let command = cmd
             .encode(self.tx_command)
             .map_or([0; FRAME_LEN], |e| e.data);
+        // Sent at the start of the next cycle: the SYNC of the next sample.
+        self.sync_frame = command;
+        self.sync_counter = self.tx_command;
         self.tx_command = self.tx_command.next();
         let status = if cycle.is_multiple_of(STATUS_EVERY_CYCLES) {
             let s = EstimatorStatus {
@@ -343,13 +373,149 @@ impl Node {
             mode,
             state,
             fault,
-            estimates: est,
-            inputs: sample.valid,
+            estimates: self.last_estimates,
+            sample: self.last_sample,
+            estimate_age_cycles: self
+                .last_sample
+                .map_or(u64::MAX, |s| cycle.saturating_sub(s)),
+            samples_stepped,
+            held: !fresh,
+            inputs: self.last_inputs,
             drive_valid: p.drive.is_some(),
             motor_nm: self.motor_nm,
             source_nm,
             limit_nm: self.shaper.active_limit_nm(),
             rejected_total: self.rejected_total,
+        }
+    }
+
+    /// The assist source's knee torque in `e` and its validity.
+    fn source_of(&self, e: &Estimates) -> (f64, bool) {
+        match self.cfg.source {
+            AssistSource::Id => (e.id.y, e.id_valid),
+            AssistSource::Grf => (e.grf.y, e.grf_valid),
+            AssistSource::Obs => (e.obs.y, e.obs_valid),
+        }
+    }
+
+    /// Steps the estimator bundle on sample `s` with the readings buffered for it (a missing one
+    /// is invalid: predict-only for angles, hold for forces), records each input's health for
+    /// the sample, and runs the divergence gates on its estimates.
+    fn step_sample(&mut self, s: u64, divergence: &mut bool) -> Step {
+        let enc = self.encoder_buf.get(s);
+        let ins = self.insole_buf.get(s);
+        let dt_us = libm::round(self.cfg.estimator.dt * 1e6) as u64;
+        let (ankle_ok, knee_ok, ankle, knee) = match enc {
+            Some(e) if e.verdict == Verdict::Accepted => (
+                !e.reading.ankle_fault,
+                !e.reading.knee_fault,
+                e.reading.ankle_angle_rad,
+                e.reading.knee_flexion_rad,
+            ),
+            _ => (false, false, 0.0, 0.0),
+        };
+        let (insole_ok, forces) = match ins {
+            Some(i) if i.verdict == Verdict::Accepted => (
+                true,
+                InsoleForces {
+                    toe_normal_n: i.reading.toe_normal_n,
+                    heel_normal_n: i.reading.heel_normal_n,
+                    toe_shear_n: i.reading.toe_shear_n,
+                    heel_shear_n: i.reading.heel_shear_n,
+                },
+            ),
+            _ => (
+                false,
+                InsoleForces {
+                    toe_normal_n: 0.0,
+                    heel_normal_n: 0.0,
+                    toe_shear_n: 0.0,
+                    heel_shear_n: 0.0,
+                },
+            ),
+        };
+        let inputs = InputValidity {
+            ankle: ankle_ok,
+            knee: knee_ok,
+            insole: insole_ok,
+        };
+        let sample = Sample {
+            time_us: s.wrapping_mul(dt_us),
+            ankle_angle_rad: ankle,
+            knee_flexion_rad: knee,
+            insole: forces,
+            valid: inputs,
+        };
+        let est = self.estimator.step(&sample);
+        if ankle_ok && knee_ok {
+            self.last_flexion_rad = knee;
+        }
+
+        // Health of each input for this sample: a reading that came is judged by its verdict, a
+        // missing one by the frames of that input that could not be placed (a timeout if none).
+        let enc_cause = match enc {
+            Some(e) => input_cause(ankle_ok && knee_ok, Some(e.verdict)),
+            None => input_cause(false, self.encoder_buf.unplaced.take()),
+        };
+        let ins_cause = match ins {
+            Some(i) => input_cause(insole_ok, Some(i.verdict)),
+            None => input_cause(false, self.insole_buf.unplaced.take()),
+        };
+        self.health.encoder.record(enc_cause);
+        self.health.insole.record(ins_cause);
+        let (source_nm, source_valid) = self.source_of(&est);
+        // The command never follows an invalid estimate (settling after a lost input): such
+        // samples count toward DEGRADED like an invalid input.
+        self.health.estimate.record(if source_valid {
+            None
+        } else {
+            Some(InputCause::Invalid)
+        });
+
+        // Divergence gates (docs/design.md section 8), in sample time.
+        if est.obs_updated {
+            let worst = libm::fabs(est.innovation.x).max(libm::fabs(est.innovation.y));
+            if worst > self.cfg.supervisor.innovation_gate_rad {
+                self.innovation_run = self.innovation_run.saturating_add(1);
+            } else {
+                self.innovation_run = 0;
+            }
+        }
+        if self.innovation_run >= self.cfg.supervisor.innovation_cycles {
+            *divergence = true;
+        }
+        let z = est.disturbance;
+        if libm::fabs(z.x).max(libm::fabs(z.y)) > self.cfg.supervisor.max_disturbance_nm {
+            *divergence = true;
+        }
+        if let Some(zp) = self.last_disturbance {
+            let rate = (z - zp).abs().max() / self.cfg.estimator.dt;
+            if rate > self.cfg.supervisor.max_disturbance_rate_nm_s {
+                *divergence = true;
+            }
+        }
+        if est.obs_valid {
+            self.last_disturbance = Some(z);
+        }
+
+        let complete = enc.is_some() && ins.is_some();
+        let c = &mut self.sample_counts;
+        c.stepped = c.stepped.wrapping_add(1);
+        c.lost_encoder = c.lost_encoder.wrapping_add(u64::from(enc.is_none()));
+        c.lost_insole = c.lost_insole.wrapping_add(u64::from(ins.is_none()));
+        c.lost = c.lost.wrapping_add(u64::from(!complete));
+        self.stepped.push(SteppedSample {
+            sample: s,
+            complete,
+            inputs,
+            estimates: est,
+        });
+        self.last_estimates = est;
+        self.last_sample = Some(s);
+        self.last_inputs = inputs;
+        Step {
+            fresh: ankle_ok && knee_ok && insole_ok && source_valid,
+            source_nm,
         }
     }
 }

@@ -8,21 +8,34 @@
 //! `c = a / (1 + a) * T^`, which has no algebraic loop. The wearer's share is `T^` minus the
 //! motor torque the drive reports.
 //!
-//! Layout: [`config`] (the configuration), `rx` (per-frame checks: E2E, plausibility, the
-//! counter clock, what a cycle's frames carried), `cycle` (the per-cycle call: the estimator
-//! step, divergence gates, supervision, the assist law, the transmit encoding).
+//! Sample time (docs/design.md section 3a): the node is the bus's time master. The command frame
+//! that [`Node::cycle`] returns is sent at the start of the next cycle and is that cycle's SYNC:
+//! the sensors sample on it and echo its counter, and the node steps the estimator bundle once
+//! per sample, in sample order, as soon as all its readings are in or when it leaves the delay
+//! horizon ([`NodeConfig::delay_horizon_cycles`]). The command of a cycle comes from the newest
+//! stepped sample and holds (its magnitude does not grow) while no fresh, valid sample is there.
+//!
+//! Layout: [`config`] (the configuration), `samples` (the SYNC ring and the sample buffers), `rx`
+//! (per-frame checks: E2E, plausibility, placing a reading in its sample, the drive's counter
+//! clock, what a cycle's event frames carried), `cycle` (the per-cycle call: stepping the
+//! samples, divergence gates, supervision, the assist law, the transmit encoding).
 
 mod config;
 mod cycle;
 mod rx;
+mod samples;
 
 pub use config::{AssistSource, NodeConfig};
+pub use samples::{SampleCounts, SteppedSample, MAX_DELAY_HORIZON_CYCLES, MAX_STEPS_PER_CYCLE};
 
 use crate::estimator::{Estimates, Estimator, InputValidity};
 use crate::supervisor::{CycleHealth, Shaper, Supervisor};
-use crate::wire::{AliveCounter, CommandMode, E2eState, EstimatorState, FaultCode, FRAME_LEN};
+use crate::wire::{
+    AliveCounter, CommandMode, E2eState, EstimatorState, FaultCode, Insole, JointEncoder, FRAME_LEN,
+};
 use crate::Vector2;
 use rx::CounterClock;
+use samples::{InputBuffer, SteppedLog, SyncRing};
 
 /// Frames processed per cycle at most; further frames are rejected as [`Verdict::Overflow`].
 pub const MAX_FRAMES_PER_CYCLE: usize = 32;
@@ -61,10 +74,10 @@ pub enum Verdict {
     Implausible = 10,
     /// More than [`MAX_FRAMES_PER_CYCLE`] frames this cycle.
     Overflow = 11,
-    /// Sent in an earlier cycle than the one it arrived in (unacceptable delay): its counter
-    /// is behind the sender's counter-to-cycle offset by more than
-    /// [`SupervisorConfig::max_frame_age_cycles`]. A stale angle used as the current one is a
-    /// step into the SVF (hundreds of N m in ID), so a late frame counts as a lost one.
+    /// Too late to be used: a sensor reading whose sample has already been stepped without it
+    /// or lies beyond the delay horizon ([`NodeConfig::delay_horizon_cycles`]); a drive frame
+    /// older than [`crate::supervisor::SupervisorConfig::max_frame_age_cycles`] by its counter
+    /// clock.
     Late = 12,
 }
 
@@ -123,7 +136,9 @@ pub type VerdictCounts = [u32; 13];
 pub struct CycleOutput {
     /// Cycle index.
     pub cycle: u64,
-    /// The KneeTorqueCommand frame to send now (ID [`KNEE_TORQUE_COMMAND_ID`]).
+    /// The KneeTorqueCommand frame to send at the start of the next cycle, before anything else
+    /// (ID `KNEE_TORQUE_COMMAND_ID`): it is the SYNC of the next sample, and the drive applies it
+    /// then (a fixed one-cycle command delay). Also [`Node::sync_frame`].
     pub command: [u8; FRAME_LEN],
     /// The EstimatorStatus frame to send now, every [`STATUS_EVERY_CYCLES`] cycles.
     pub status: Option<[u8; FRAME_LEN]>,
@@ -135,9 +150,19 @@ pub struct CycleOutput {
     pub state: EstimatorState,
     /// Fault code.
     pub fault: FaultCode,
-    /// The estimates of this cycle.
+    /// The estimates of the newest sample stepped so far (this cycle's newest, or an earlier
+    /// one when this cycle stepped none).
     pub estimates: Estimates,
-    /// Which inputs were valid this cycle.
+    /// The sample `estimates` belong to (`None` before the first step).
+    pub sample: Option<u64>,
+    /// Cycles between that sample's SYNC and this cycle (0 in lockstep without delay).
+    pub estimate_age_cycles: u64,
+    /// Samples stepped in this cycle (0 while waiting for a late reading, more on catch-up).
+    pub samples_stepped: u8,
+    /// The command held the last fresh source torque (no fresh sample with every input valid
+    /// and a valid source estimate this cycle): its magnitude did not grow.
+    pub held: bool,
+    /// Which inputs the newest stepped sample had valid.
     pub inputs: InputValidity,
     /// Drive feedback valid this cycle.
     pub drive_valid: bool,
@@ -158,15 +183,22 @@ pub struct Node {
     estimator: Estimator,
     supervisor: Supervisor,
     shaper: Shaper,
-    rx_encoder: E2eState,
-    rx_insole: E2eState,
     rx_drive: E2eState,
     rx_estop: E2eState,
     rx_limit: E2eState,
     rx_re_enable: E2eState,
-    clock_encoder: CounterClock,
-    clock_insole: CounterClock,
     clock_drive: CounterClock,
+    sync: SyncRing,
+    encoder_buf: InputBuffer<JointEncoder>,
+    insole_buf: InputBuffer<Insole>,
+    /// The next sample the estimator steps (`None` before the first cycle).
+    next_sample: u64,
+    first_cycle: bool,
+    stepped: SteppedLog,
+    sample_counts: SampleCounts,
+    /// The command frame to send at the start of the next cycle (its SYNC) and its counter.
+    sync_frame: [u8; FRAME_LEN],
+    sync_counter: AliveCounter,
     tx_command: AliveCounter,
     tx_status: AliveCounter,
     health: CycleHealth,
@@ -181,4 +213,9 @@ pub struct Node {
     deadline_misses: u8,
     body_weight_n: f64,
     last_flexion_rad: f64,
+    last_estimates: Estimates,
+    last_sample: Option<u64>,
+    last_inputs: InputValidity,
+    /// The source torque of the last fresh sample, which a held command follows.
+    held_source_nm: f64,
 }

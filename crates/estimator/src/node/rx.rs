@@ -1,34 +1,25 @@
-//! Per-frame checks of the node: E2E, decoding, the counter clock, plausibility, and what the
-//! frames of one cycle carried.
+//! Per-frame checks of the node: E2E, decoding, plausibility, placing a sensor reading in its
+//! sample (by the SYNC counter it echoes), the drive's counter clock, and what the event frames of
+//! one cycle carried.
 
 use super::{Node, RxFrame, Verdict, ANGLE_CHECK_MARGIN_RAD};
 use crate::supervisor::InputCause;
 use crate::wire::{
-    AliveCounter, DecodeError, DriveFeedback, DriveState, E2eError, E2eState, EStop, Insole,
-    JointEncoder, ReEnableRequest, TorqueLimitRequest, WireFrame, DRIVE_FEEDBACK_ID,
+    e2e_crc, AliveCounter, DecodeError, DriveFeedback, DriveState, E2eError, E2eState, EStop,
+    Insole, JointEncoder, ReEnableRequest, TorqueLimitRequest, WireFrame, DRIVE_FEEDBACK_ID,
     ESTIMATOR_STATUS_ID, ESTOP_ID, FRAME_LEN, INSOLE_ID, JOINT_ENCODER_ID, KNEE_TORQUE_COMMAND_ID,
     RE_ENABLE_REQUEST_ID, TORQUE_LIMIT_REQUEST_ID,
 };
+use crate::Vector2;
 
-/// What the frames of one cycle carried. Every event an accepted frame carries acts whatever
-/// frames follow it in the cycle: fault flags, a drive FAULT, an e-stop and a sensor fault are
-/// sticky for the cycle (an OR over its frames), a limit request lowers the limit at once (a
-/// minimum), and the cause of an invalid input is the worst over its frames. Values (angles,
-/// forces, motor torque) come from the newest accepted frame, which the E2E sequence check makes
-/// the one with the highest counter, whatever the arrival order.
+/// What the drive and event frames of one cycle carried. Every event an accepted frame carries
+/// acts whatever frames follow it in the cycle: a drive FAULT and an e-stop are sticky for the
+/// cycle (an OR over its frames), a limit request lowers the limit at once (a minimum), and the
+/// cause of an invalid drive input is the worst over its frames. The motor torque comes from the
+/// newest accepted frame, which the E2E sequence check makes the one with the highest counter.
+/// (Sensor readings are kept per sample, in the sample buffers, not per cycle.)
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub(super) struct Pending {
-    pub(super) encoder: Option<JointEncoder>,
-    /// Worst verdict over the cycle's encoder frames (None: no frame).
-    pub(super) encoder_worst: Option<Verdict>,
-    /// No accepted encoder frame of the cycle flagged the ankle (knee) sensor.
-    pub(super) encoder_sensor_ok: (bool, bool),
-    /// An encoder frame of the cycle reported both sensors faulty.
-    pub(super) encoder_fault: bool,
-    pub(super) insole: Option<Insole>,
-    pub(super) insole_worst: Option<Verdict>,
-    /// An insole frame of the cycle reported a sensor fault.
-    pub(super) insole_fault: bool,
     pub(super) drive: Option<DriveFeedback>,
     pub(super) drive_worst: Option<Verdict>,
     /// An accepted DriveFeedback frame of the cycle reported FAULT.
@@ -39,13 +30,6 @@ pub(super) struct Pending {
 
 impl Pending {
     pub(super) const EMPTY: Self = Self {
-        encoder: None,
-        encoder_worst: None,
-        encoder_sensor_ok: (true, true),
-        encoder_fault: false,
-        insole: None,
-        insole_worst: None,
-        insole_fault: false,
         drive: None,
         drive_worst: None,
         drive_fault: false,
@@ -66,7 +50,7 @@ fn cause_rank(v: Verdict) -> u8 {
 }
 
 /// The worse of two verdicts (see [`cause_rank`]); the first one on a tie.
-fn worse(a: Option<Verdict>, b: Verdict) -> Option<Verdict> {
+pub(super) fn worse(a: Option<Verdict>, b: Verdict) -> Option<Verdict> {
     match a {
         Some(x) if cause_rank(x) >= cause_rank(b) => Some(x),
         _ => Some(b),
@@ -180,13 +164,25 @@ impl Node {
     pub(super) fn classify(&mut self, cycle: u64, f: &RxFrame<'_>, p: &mut Pending) -> Verdict {
         match u16::try_from(f.id) {
             Ok(JOINT_ENCODER_ID) => {
-                let v = self.classify_encoder(cycle, f, p);
-                p.encoder_worst = worse(p.encoder_worst, v);
+                let v = self.classify_encoder(cycle, f);
+                if !matches!(
+                    v,
+                    Verdict::Accepted | Verdict::SensorFault | Verdict::Implausible
+                ) {
+                    let u = &mut self.encoder_buf.unplaced;
+                    *u = worse(*u, v);
+                }
                 v
             }
             Ok(INSOLE_ID) => {
-                let v = self.classify_insole(cycle, f, p);
-                p.insole_worst = worse(p.insole_worst, v);
+                let v = self.classify_insole(cycle, f);
+                if !matches!(
+                    v,
+                    Verdict::Accepted | Verdict::SensorFault | Verdict::Implausible
+                ) {
+                    let u = &mut self.insole_buf.unplaced;
+                    *u = worse(*u, v);
+                }
                 v
             }
             Ok(DRIVE_FEEDBACK_ID) => {
@@ -237,61 +233,106 @@ impl Node {
         }
     }
 
-    fn classify_encoder(&mut self, cycle: u64, f: &RxFrame<'_>, p: &mut Pending) -> Verdict {
-        let e = match Self::check::<JointEncoder>(&mut self.rx_encoder, f) {
-            Err(v) => return v,
-            Ok((e, counter)) => {
-                if self.clock_encoder.age(cycle, counter) > self.cfg.supervisor.max_frame_age_cycles
-                {
-                    return Verdict::Late;
-                }
-                e
-            }
-        };
-        if e.ankle_fault && e.knee_fault {
-            p.encoder_fault = true;
-            return Verdict::SensorFault;
+    /// The E2E header of a sensor frame: its length, CRC (data ID = CAN ID) and a valid alive
+    /// counter. The alive counter's sequence is not judged for sensor frames: the SYNC counter
+    /// they echo says which sample they belong to, so a reordered frame is put back in order and
+    /// a second frame for a sample is REPEATED.
+    fn check_sensor<F: WireFrame>(f: &RxFrame<'_>) -> Result<F, Verdict> {
+        let id16 = u16::try_from(f.id).map_err(|_| Verdict::UnknownId)?;
+        let frame: &[u8; FRAME_LEN] = f.data.try_into().map_err(|_| Verdict::Length)?;
+        let [crc, status, ..] = *frame;
+        if e2e_crc(id16, frame) != crc {
+            return Err(Verdict::Crc);
         }
-        // Angle change against the largest plausible joint speed, from the last valid reading
-        // (bit errors that pass the CRC, jumping sensors, inserted frames with other values).
-        if let Some((q, n)) = self.last_angles {
-            let gap = cycle.saturating_sub(n).max(1) as f64 * self.cfg.estimator.dt;
-            let max = self.cfg.supervisor.max_joint_speed_rad_s * gap + ANGLE_CHECK_MARGIN_RAD;
-            let da = libm::fabs(e.ankle_angle_rad - q.x);
-            let dk = libm::fabs(e.knee_flexion_rad - q.y);
-            if (!e.ankle_fault && da > max) || (!e.knee_fault && dk > max) {
-                return Verdict::Implausible;
-            }
+        if AliveCounter::new(status & 0x0F).is_none() {
+            return Err(Verdict::InvalidCounter);
         }
-        p.encoder_sensor_ok.0 &= !e.ankle_fault;
-        p.encoder_sensor_ok.1 &= !e.knee_fault;
-        p.encoder = Some(e);
-        Verdict::Accepted
+        F::decode(f.id, FRAME_LEN as u8, f.data).map_err(|e| match e {
+            DecodeError::UnknownId { .. } => Verdict::UnknownId,
+            _ => Verdict::Range,
+        })
     }
 
-    fn classify_insole(&mut self, cycle: u64, f: &RxFrame<'_>, p: &mut Pending) -> Verdict {
-        let s = match Self::check::<Insole>(&mut self.rx_insole, f) {
-            Err(v) => return v,
-            Ok((s, counter)) => {
-                if self.clock_insole.age(cycle, counter) > self.cfg.supervisor.max_frame_age_cycles
-                {
-                    return Verdict::Late;
-                }
-                s
-            }
-        };
-        if s.fault {
-            p.insole_fault = true;
-            return Verdict::SensorFault;
+    /// The sample a sensor reading echoing SYNC `counter` belongs to, received in `cycle`:
+    /// WRONG_SEQUENCE when it names no SYNC of the last 15 cycles (not in step with this node),
+    /// REPEATED when that sample already has this input's reading (buffered or stepped), LATE
+    /// when the sample has been stepped without it or is older than the delay horizon.
+    fn place(
+        &self,
+        cycle: u64,
+        counter: Option<AliveCounter>,
+        held: impl Fn(u64) -> bool,
+    ) -> Result<u64, Verdict> {
+        let s = counter
+            .and_then(|c| self.sync.sample_of(cycle, c))
+            .ok_or(Verdict::WrongSequence)?;
+        if held(s) {
+            return Err(Verdict::Repeated);
         }
+        let horizon = u64::from(self.cfg.delay_horizon_cycles);
+        if s < self.next_sample || cycle - s > horizon {
+            return Err(Verdict::Late);
+        }
+        Ok(s)
+    }
+
+    fn classify_encoder(&mut self, cycle: u64, f: &RxFrame<'_>) -> Verdict {
+        let e = match Self::check_sensor::<JointEncoder>(f) {
+            Err(v) => return v,
+            Ok(e) => e,
+        };
+        let s = match self.place(cycle, e.sync_counter, |s| self.encoder_buf.get(s).is_some()) {
+            Err(v) => return v,
+            Ok(s) => s,
+        };
+        let verdict = if e.ankle_fault && e.knee_fault {
+            Verdict::SensorFault
+        } else if self.implausible_angles(s, &e) {
+            Verdict::Implausible
+        } else {
+            if !e.ankle_fault && !e.knee_fault {
+                self.last_angles = Some((Vector2::new(e.ankle_angle_rad, e.knee_flexion_rad), s));
+            }
+            Verdict::Accepted
+        };
+        self.encoder_buf.put(s, e, verdict);
+        verdict
+    }
+
+    /// Angle change against the largest plausible joint speed, from the nearest valid reading in
+    /// sample time (bit errors that pass the CRC, jumping sensors, inserted frames).
+    fn implausible_angles(&self, s: u64, e: &JointEncoder) -> bool {
+        let Some((q, n)) = self.last_angles else {
+            return false;
+        };
+        let gap = s.abs_diff(n).max(1) as f64 * self.cfg.estimator.dt;
+        let max = self.cfg.supervisor.max_joint_speed_rad_s * gap + ANGLE_CHECK_MARGIN_RAD;
+        let da = libm::fabs(e.ankle_angle_rad - q.x);
+        let dk = libm::fabs(e.knee_flexion_rad - q.y);
+        (!e.ankle_fault && da > max) || (!e.knee_fault && dk > max)
+    }
+
+    fn classify_insole(&mut self, cycle: u64, f: &RxFrame<'_>) -> Verdict {
+        let i = match Self::check_sensor::<Insole>(f) {
+            Err(v) => return v,
+            Ok(i) => i,
+        };
+        let s = match self.place(cycle, i.sync_counter, |s| self.insole_buf.get(s).is_some()) {
+            Err(v) => return v,
+            Ok(s) => s,
+        };
         // Total normal force against the body weight (the ground can only push, and no
         // sit-to-stand of this model exceeds 1.18 body weights).
-        let total = s.toe_normal_n + s.heel_normal_n;
+        let total = i.toe_normal_n + i.heel_normal_n;
         let (lo, hi) = self.cfg.supervisor.normal_force_body_weights;
-        if total < lo * self.body_weight_n || total > hi * self.body_weight_n {
-            return Verdict::Implausible;
-        }
-        p.insole = Some(s);
-        Verdict::Accepted
+        let verdict = if i.fault {
+            Verdict::SensorFault
+        } else if total < lo * self.body_weight_n || total > hi * self.body_weight_n {
+            Verdict::Implausible
+        } else {
+            Verdict::Accepted
+        };
+        self.insole_buf.put(s, i, verdict);
+        verdict
     }
 }
