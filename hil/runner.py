@@ -31,7 +31,7 @@ import uuid
 from dataclasses import dataclass, field
 from datetime import UTC, datetime
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import can
 import numpy as np
@@ -60,9 +60,9 @@ __all__ = ["ESTIMATORS", "RigConfig", "RunResult", "hf_ratio", "node_config", "r
 ESTIMATORS: dict[str, str] = {"ID": "id_nm", "GRF": "grf_nm", "OBS": "obs_nm"}
 _OFFLINE_KEYS = {"ID": "id", "GRF": "grf", "OBS": "obs"}
 
-#: In a paced run the plant stops waiting for the command this long before the next sample
-#: instant, to integrate the step and encode the next frames, us.
-PLANT_GUARD_US = 350
+#: In a paced run the plant's sensors wait this long after the sample instant for the node's
+#: SYNC (its command frame, sent at the instant) before they sample on the last one, us.
+PLANT_SYNC_WAIT_US = 400
 
 #: Thread switch interval during a paced run, s (CPython's default is 5 ms).
 PACED_SWITCH_INTERVAL_S = 1e-4
@@ -294,6 +294,12 @@ class RunResult:
     wall_s: float
     node_errors: dict[str, int]
     realtime: bool = False
+    #: The node core's sample totals (``stepped``, ``lost``, ...) and verdict counts.
+    sample_counts: dict[str, int] = field(default_factory=dict)
+    verdict_counts: dict[str, int] = field(default_factory=dict)
+    #: The samples as the plant's frames carry them (quantized), and their validity.
+    decoded: NDArray[np.float64] | None = None
+    decoded_valid: NDArray[np.bool_] | None = None
 
     @property
     def cycles(self) -> int:
@@ -315,9 +321,104 @@ class RunResult:
         """The reference knee torque: the total torque applied to the knee, N m."""
         return np.asarray(self.truth["knee_torque_nm"][: self.cycles], dtype=np.float64)
 
+    def stepped(self) -> dict[str, NDArray[Any]]:
+        """The node's estimate of every sample it stepped, by sample index.
+
+        Returns
+        -------
+        dict of str to ndarray
+            ``stepped`` (bool, N), ``complete`` (bool, N: every reading arrived within the
+            horizon), ``torque_nm`` (N, 3: ID, GRF, OBS knee torque), ``valid`` (N, 3).
+        """
+        n = self.cycles
+        stepped = np.zeros(n, dtype=bool)
+        complete = np.zeros(n, dtype=bool)
+        torque = np.full((n, 3), np.nan)
+        valid = np.zeros((n, 3), dtype=bool)
+        for s, comp, _inputs, nm, ok in self.history.get("stepped", []):
+            if 0 <= s < n:
+                stepped[s] = True
+                complete[s] = comp
+                torque[s] = nm
+                valid[s] = ok
+        return {"stepped": stepped, "complete": complete, "torque_nm": torque, "valid": valid}
+
     def wire_estimate(self, name: str) -> NDArray[np.float64]:
-        """Knee torque of one estimator as the node computed it over the wire, N m."""
-        return np.asarray(self.history[ESTIMATORS[name]], dtype=np.float64)
+        """Knee torque of one estimator as the node computed it over the wire, by sample, N m.
+
+        The node's estimate of each sample (whatever the cycle it was stepped in); the last few
+        samples of a run that the node had not stepped yet (they were still inside the delay
+        horizon) take the cycle's newest estimate.
+        """
+        st = self.stepped()
+        col = list(ESTIMATORS).index(name)
+        per_cycle = np.asarray(self.history[ESTIMATORS[name]], dtype=np.float64)
+        return np.where(st["stepped"], st["torque_nm"][:, col], per_cycle)
+
+    def wire_vs_decoded_max_nm(self) -> dict[str, float | None]:
+        """Largest |node - offline| over the decoded readings of the same samples, per estimator.
+
+        The offline run is :meth:`orthosis.Estimator.run` over the readings the plant's frames
+        carry (quantized as on the wire). The samples compared are those the node stepped with
+        every reading present, outside the settling window (the estimator's
+        ``id_settle_samples``) after a sample with a reading lost. None when no sample qualifies.
+        """
+        if self.decoded is None or self.decoded_valid is None:
+            return {name: None for name in ESTIMATORS}
+        st = self.stepped()
+        est = _core.Estimator(self.scenario.estimator_config())
+        window = est.id_settle_samples
+        n = min(self.cycles, self.decoded.shape[0])
+        off = est.run(self.decoded[:n], self.decoded_valid[:n], t0_us=0)
+        lost = st["stepped"][:n] & ~st["complete"][:n]
+        near_lost = np.zeros(n, dtype=bool)
+        for k in np.nonzero(lost)[0]:
+            near_lost[k : k + window + 1] = True
+        use = st["stepped"][:n] & st["complete"][:n] & ~near_lost
+        out: dict[str, float | None] = {}
+        for col, (name, key) in enumerate(_OFFLINE_KEYS.items()):
+            if not use.any():
+                out[name] = None
+                continue
+            d = np.abs(st["torque_nm"][:n, col] - np.asarray(off[key][:n, 1]))
+            out[name] = float(np.max(d[use]))
+        return out
+
+    def samples(self) -> dict[str, int]:
+        """Samples the node stepped, readings rejected as LATE, samples stepped with one lost."""
+        return {
+            "stepped": int(self.sample_counts.get("stepped", 0)),
+            "late_rejected": int(self.verdict_counts.get("LATE", 0)),
+            "lost": int(self.sample_counts.get("lost", 0)),
+        }
+
+    def estimate_age_cycles(self) -> dict[str, float | None]:
+        """Age of the newest stepped sample per cycle (cycles): p50, p99, max."""
+        age = np.asarray(self.history.get("age", np.zeros(0)), dtype=np.float64)
+        age = age[age >= 0]
+        if age.size == 0:
+            return {"p50": None, "p99": None, "max": None}
+        return {
+            "p50": float(np.percentile(age, 50)),
+            "p99": float(np.percentile(age, 99)),
+            "max": float(np.max(age)),
+        }
+
+    def states(self) -> dict[str, int]:
+        """Cycles spent in each supervisor state."""
+        out: dict[str, int] = {}
+        for state in self.history["state"]:
+            out[str(state)] = out.get(str(state), 0) + 1
+        return out
+
+    def faults_raised(self) -> list[str]:
+        """Fault codes the node reported, in the order they first came (NONE left out)."""
+        seen: list[str] = []
+        for fault in self.history["fault"]:
+            f = str(fault)
+            if f not in ("NONE", "") and f not in seen:
+                seen.append(f)
+        return seen
 
     def offline_estimate(self, name: str) -> NDArray[np.float64]:
         """Knee torque of one estimator offline (same readings, no wire), N m."""
@@ -400,6 +501,11 @@ class RunResult:
             },
             "estimators": {name: a["wire"] for name, a in acc.items()},
             "assist": self.assist(),
+            "samples": self.samples(),
+            "estimate_age_cycles": self.estimate_age_cycles(),
+            "states": self.states(),
+            "faults_raised": self.faults_raised(),
+            "wire_vs_decoded_max_nm": self.wire_vs_decoded_max_nm(),
         }
         out: dict[str, Any] = _finite(doc)
         return out
@@ -490,6 +596,8 @@ def run(config: RigConfig) -> RunResult:
         truth["samples"], truth["valid"], t0_us=0
     )
     history = node.history.arrays()
+    # Every stepped sample, in order (tuples; see orthosis.node.NodeHistory.stepped).
+    history["stepped"] = cast(Any, node.history.stepped)
     result = RunResult(
         config=config,
         scenario=scenario,
@@ -510,6 +618,10 @@ def run(config: RigConfig) -> RunResult:
         wall_s=wall_s,
         node_errors=dict(node.errors),
         realtime=realtime,
+        sample_counts=dict(core.sample_counts()),
+        verdict_counts=dict(core.verdict_counts()),
+        decoded=np.asarray(plant_node.decoded, dtype=np.float64).reshape(-1, 6),
+        decoded_valid=np.asarray(truth["valid"], dtype=bool)[: len(plant_node.decoded)],
     )
     if config.log_path is not None and log is not None:
         late_cycles = [int(c) for c in history["cycle"][history["late"]]]
@@ -565,9 +677,11 @@ def _run_lockstep(
     for n in range(n_cycles):
         t_us = n * dt_us
         clock.set_time_us(t_us)
-        plant_send_ns[n] = plant_node.send_sensors(n)
-        node.run_cycle(n)
+        # SYNC n (the command of cycle n - 1): the drive applies it, the sensors sample on it.
+        node.send_sync(n)
         plant_node.take_commands(t_us)
+        plant_send_ns[n] = plant_node.send_sensors(n)
+        node.run_cycle(n, sync_sent=True)
         plant_node.advance(n, t_us)
 
 
@@ -612,15 +726,16 @@ def _run_paced(
             clock.t0_ns = earliest_t0_ns
         clock.start()
         thread.start()
-        plant_node.prepare(0)
         for n in range(n_cycles):
             clock.wait_until(n * dt_us)
-            plant_send_ns[n] = plant_node.transmit()
-            until = (n + 1) * dt_us - PLANT_GUARD_US
+            # The sensors sample on the SYNC of cycle n (the node's command frame, sent at t_n):
+            # wait for it up to PLANT_SYNC_WAIT_US; when it is late they sample on the last one
+            # (and the node finds a second reading of that sample: REPEATED, this one lost).
+            until = n * dt_us + PLANT_SYNC_WAIT_US
             plant_node.take_commands(clock.now_us(), timeout_s=clock.recv_timeout_s(until))
+            plant_node.prepare(n)
+            plant_send_ns[n] = plant_node.transmit()
             plant_node.advance(n, clock.now_us())
-            if n + 1 < n_cycles:
-                plant_node.prepare(n + 1)
             if failure:
                 break
         thread.join(timeout=5.0)

@@ -271,6 +271,7 @@ def sample_frames(
     counter: int,
     valid: tuple[bool, bool, bool] = (True, True, True),
     strict: bool = False,
+    sync: int | None = None,
 ) -> list[tuple[int, bytes]]:
     """Encode one sample into the sensor frames that carry it (the core's one mapping).
 
@@ -285,6 +286,11 @@ def sample_frames(
         ``(ankle, knee, insole)``: an invalid input goes out with its sensor's fault flag set.
     strict : bool
         Raise instead of clamping a value outside its DBC range.
+    sync : int, optional
+        Alive counter of the SYNC (the node's KneeTorqueCommand) the sample was taken on, 0..14,
+        echoed in both frames as ``SyncCounter``; it tells the node the sample whatever the
+        arrival time. Default: ``counter`` (sensors that count their frames from the first
+        SYNC, as the rig's and the tests' do).
 
     Returns
     -------
@@ -296,4 +302,4 @@ def sample_frames(
     orthosis.errors.FrameError
         For a non-finite value, a counter outside 0..14, or (``strict``) a value out of range.
     """
-    return _core.wire_encode_sample([float(x) for x in sample], counter, valid, strict)
+    return _core.wire_encode_sample([float(x) for x in sample], counter, valid, strict, sync)

@@ -371,6 +371,14 @@ impl PyEstimator {
         PyEstimatorConfig(self.cfg)
     }
 
+    /// Samples the ID estimate needs with both angles valid, after the start or a lost angle,
+    /// before it is flagged valid again: the SVF's settling window (8 of its slowest time
+    /// constants 2 / w; 64 samples at 40 Hz and 1 kHz).
+    #[getter]
+    fn id_settle_samples(&self) -> u32 {
+        self.inner.id_settle_samples()
+    }
+
     /// Back to the state before the first sample (the next `run()` starts its time at `t0_us`).
     fn reset(&mut self) {
         self.inner.reset();

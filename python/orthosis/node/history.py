@@ -86,6 +86,17 @@ class NodeHistory:
         The command frames sent (8 bytes each).
     sent : list of (int, bytes)
         ID and data of every frame sent (commands and status), in order.
+    sync_ns : list of int
+        :func:`time.perf_counter_ns` when the cycle's SYNC (the previous command) was sent.
+    sample : list of int
+        The sample the cycle's estimates belong to (-1 before the first).
+    age : list of int
+        Cycles between that sample's SYNC and the cycle (-1 before the first).
+    held : list of bool
+        The command held (no fresh, valid sample in the cycle).
+    stepped : list of tuple
+        Every sample the core stepped, in order: ``(sample, complete, (ankle, knee, insole)
+        valid, (id_nm, grf_nm, obs_nm), (id_valid, grf_valid, obs_valid))``.
     """
 
     cycle: list[int] = field(default_factory=list)
@@ -108,6 +119,11 @@ class NodeHistory:
     fault: list[str] = field(default_factory=list)
     commands: list[bytes] = field(default_factory=list)
     sent: list[tuple[int, bytes]] = field(default_factory=list)
+    sync_ns: list[int] = field(default_factory=list)
+    sample: list[int] = field(default_factory=list)
+    age: list[int] = field(default_factory=list)
+    held: list[bool] = field(default_factory=list)
+    stepped: list[Any] = field(default_factory=list)
 
     def __len__(self) -> int:
         return len(self.cycle)
@@ -156,7 +172,15 @@ class NodeHistory:
             self.state.append(res.state)
             self.fault.append(res.fault)
             self.commands.append(bytes(res.command))
+            self.sample.append(-1 if res.sample is None else int(res.sample))
+            age = res.estimate_age_cycles
+            self.age.append(-1 if age is None else int(age))
+            self.held.append(bool(res.held))
+            self.stepped.extend(res.stepped)
         else:
+            self.sample.append(-1)
+            self.age.append(-1)
+            self.held.append(True)
             nan = float("nan")
             for lst in (
                 self.command_nm,
@@ -199,6 +223,9 @@ class NodeHistory:
             "rejected": np.asarray(self.rejected, dtype=np.int64),
             "valid": np.asarray(self.valid, dtype=bool).reshape(-1, 3),
             "inputs_valid": np.asarray(self.inputs_valid, dtype=bool).reshape(-1, 3),
+            "sample": np.asarray(self.sample, dtype=np.int64),
+            "age": np.asarray(self.age, dtype=np.int64),
+            "held": np.asarray(self.held, dtype=bool),
         }
         for name in ("command_nm", "id_nm", "grf_nm", "obs_nm", "motor_nm", "wearer_nm"):
             out[name] = np.asarray(getattr(self, name), dtype=np.float64)

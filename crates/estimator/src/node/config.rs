@@ -2,7 +2,7 @@
 
 use crate::estimator::EstimatorConfig;
 use crate::params::ParamError;
-use crate::settings::{Field, Labelled, Rule, Settings, Slot};
+use crate::settings::{Count, Field, Labelled, Rule, Settings, Slot};
 use crate::supervisor::{ShapingConfig, SupervisorConfig};
 
 use super::Verdict;
@@ -56,6 +56,12 @@ pub struct NodeConfig {
     pub supervisor: SupervisorConfig,
     /// Command limits.
     pub shaping: ShapingConfig,
+    /// Delay horizon `H` (cycles, 0..=[`super::MAX_DELAY_HORIZON_CYCLES`]): a sample waits up to `H`
+    /// cycles after its SYNC for its readings; within it a late or reordered frame costs
+    /// latency, not accuracy; a reading that comes later is LATE and the sample is stepped
+    /// without it (predict-only for angles, hold for forces). 0 steps every sample in its own
+    /// cycle.
+    pub delay_horizon_cycles: u8,
 }
 
 impl Default for NodeConfig {
@@ -66,6 +72,7 @@ impl Default for NodeConfig {
             source: AssistSource::Obs,
             supervisor: SupervisorConfig::default(),
             shaping: ShapingConfig::default(),
+            delay_horizon_cycles: 5,
         }
     }
 }
@@ -90,6 +97,15 @@ impl Settings for NodeConfig {
         ));
         let source = "Estimate the command follows.";
         visit(Field::choice("source", source, &mut self.source));
+        let horizon = "Delay horizon H (cycles, at most 8): a sample waits up to H cycles after \
+                       its SYNC for its readings; a later reading is LATE and the sample is \
+                       stepped without it.";
+        visit(Field::new(
+            "delay_horizon_cycles",
+            horizon,
+            Rule::NonNegative,
+            Slot::Count(Count::U8(&mut self.delay_horizon_cycles)),
+        ));
         self.shaping.fields(visit);
         self.supervisor.fields(visit);
     }
@@ -97,6 +113,12 @@ impl Settings for NodeConfig {
     fn check(&self) -> Result<(), ParamError> {
         if self.shaping.hard_limit_nm > MAX_HARD_LIMIT_NM {
             return Err(ParamError::OutOfRange("hard_limit_nm"));
+        }
+        if self.delay_horizon_cycles > super::MAX_DELAY_HORIZON_CYCLES {
+            return Err(ParamError::Count {
+                name: "delay_horizon_cycles",
+                max: u64::from(super::MAX_DELAY_HORIZON_CYCLES),
+            });
         }
         Ok(())
     }

@@ -43,6 +43,9 @@ pub struct CycleHealth {
     pub insole: InputHealth,
     /// Drive feedback run.
     pub drive: InputHealth,
+    /// Run of samples whose assist-source estimate was invalid (settling after a lost input):
+    /// counts toward DEGRADED and delays the recovery from it, never a safe stop on its own.
+    pub estimate: InputHealth,
     /// The drive reported a fault this cycle.
     pub drive_fault: bool,
     /// An e-stop frame was accepted this cycle.

@@ -91,8 +91,9 @@ pub struct SupervisorConfig {
     pub self_check_cycles: u16,
     /// Drive feedback is a required input (with the ladder above).
     pub require_drive_feedback: bool,
-    /// Oldest acceptable periodic input frame, in cycles behind the cycle it arrives in (see
-    /// `node::Verdict::Late`); 0: a frame must arrive in the cycle it was sampled for.
+    /// Oldest acceptable DriveFeedback frame, in cycles behind the cycle it arrives in (by its
+    /// counter clock, see `node::Verdict::Late`), at least the node's delay horizon (the sensor
+    /// readings are placed by their SYNC echo instead); 0: the horizon alone decides.
     pub max_frame_age_cycles: u8,
 }
 
@@ -243,7 +244,7 @@ impl Settings for SupervisorConfig {
         ));
         visit(count(
             "max_frame_age_cycles",
-            "Oldest acceptable periodic input frame, in cycles behind its arrival cycle.",
+            "Oldest acceptable DriveFeedback frame (cycles), at least the delay horizon.",
             Any,
             Count::U8(&mut self.max_frame_age_cycles),
         ));
