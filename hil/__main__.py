@@ -170,7 +170,27 @@ def _config(args: argparse.Namespace, **changes: Any) -> Any:
         values["node_options"] = (("hard_limit_nm", float(args.hard_limit)),)
         values["drive"] = DriveParams(limit_nm=float(args.hard_limit))
     values.update(changes)
-    return RigConfig(**values)
+    config = RigConfig(**values)
+    _check_fault_windows(config)
+    return config
+
+
+def _check_fault_windows(config: Any) -> None:
+    """A fault scheduled at or after the end of the run would inject nothing: say so."""
+    from orthosis.sim.scenarios import load_scenario
+
+    duration_s = config.duration_s
+    if duration_s is None:
+        scenario = load_scenario(config.scenario, dict(config.overrides), seed=config.seed)
+        duration_s = float(scenario.table["controller"]["duration_s"])
+    for fault in config.faults:
+        start = getattr(fault, "start_us", None)
+        if start is not None and start >= duration_s * 1e6:
+            raise OrthosisError(
+                f"--fault {fault.text}: starts at {start / 1e6:g} s, at or after the end of the "
+                f"{duration_s:g} s run: it would inject nothing (give --duration or an earlier "
+                "start)"
+            )
 
 
 def _fmt(x: Any, spec: str = ".3f") -> str:

@@ -77,6 +77,8 @@ REORDER_TIMEOUT_US = 2000
 
 def _parse_time_us(text: str, what: str) -> int:
     m = re.fullmatch(r"\s*([0-9]*\.?[0-9]+(?:[eE][-+]?[0-9]+)?)\s*(s|ms|us)\s*", text)
+    if m is None and re.fullmatch(r"\s*-\s*[0-9.].*", text):
+        raise ConfigError(f"--fault: {what} {text!r} must not be negative")
     if m is None:
         raise ConfigError(f"--fault: {what} {text!r} needs a unit (s, ms or us), e.g. 30ms")
     scale = {"s": 1e6, "ms": 1e3, "us": 1.0}[m.group(2)]

@@ -149,7 +149,7 @@ def read_recording(
     """Read a recording whole (CSV, OpenSim ``.mot``/``.sto`` or C3D; columns above).
 
     The sample period is the median interval of the timestamps (any positive rate); rows are
-    placed on that grid with jitter up to +-40 % of a period, and a longer interval is lost
+    placed on that grid with jitter up to +-45 % of a period, and a longer interval is lost
     samples, stepped invalid (see :mod:`orthosis.io.stream`). For long files,
     ``orthosis estimate`` (:func:`orthosis.io.estimate.estimate_file`) streams instead.
 

@@ -22,6 +22,8 @@ from orthosis.errors import OrthosisError
 
 #: Exit status for errors in the user's input.
 EXIT_USAGE = 2
+#: Exit status after Ctrl-C (128 + SIGINT, as a shell reports it).
+EXIT_INTERRUPTED = 130
 
 
 class UsageError(OrthosisError, ValueError):
@@ -86,15 +88,36 @@ def module_command(name: str, help: str, description: str, module: str) -> Comma
     return Command(name, help, description, configure, run)
 
 
-def add_global_options(parser: argparse.ArgumentParser) -> None:
-    """Add the options every command line has.
+def add_global_options(
+    parser: argparse.ArgumentParser, *, top: bool = True, prog: str | None = None
+) -> None:
+    """Add the options every command line has (before or after the subcommand).
 
     Parameters
     ----------
     parser : argparse.ArgumentParser
-        The top-level parser.
+        The top-level parser, or a subcommand's (``top=False``: its defaults do not override
+        what was given before the subcommand).
+    top : bool
+        Whether this is the top-level parser.
+    prog : str, optional
+        The program's name for ``--version`` (default: the parser's).
     """
-    parser.add_argument("-v", "--verbose", action="store_true", help="log progress to stderr")
+    parser.add_argument(
+        "-v",
+        "--verbose",
+        action="store_true",
+        default=False if top else argparse.SUPPRESS,
+        help="log progress to stderr",
+    )
+    from orthosis import __version__
+
+    parser.add_argument(
+        "--version",
+        action="version",
+        version=f"{prog or parser.prog} {__version__}",
+        help="print the version and exit",
+    )
 
 
 class CommandLine:
@@ -151,7 +174,7 @@ class CommandLine:
             description=self.description,
             formatter_class=argparse.RawDescriptionHelpFormatter,
         )
-        add_global_options(parser)
+        add_global_options(parser, prog=self.prog)
         sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
         for command in self.commands:
             p = sub.add_parser(
@@ -162,6 +185,7 @@ class CommandLine:
                 formatter_class=argparse.RawDescriptionHelpFormatter,
             )
             command.configure(p)
+            add_global_options(p, top=False, prog=self.prog)
             p.set_defaults(_run=command.run)
         return parser
 
@@ -177,7 +201,8 @@ class CommandLine:
         -------
         int
             The subcommand's exit status, or :data:`EXIT_USAGE` on an error in the user's input
-            (an :class:`orthosis.OrthosisError` or an ``OSError``), reported in one line on stderr.
+            (an :class:`orthosis.OrthosisError` or an ``OSError``), reported in one line on stderr,
+            or :data:`EXIT_INTERRUPTED` after Ctrl-C (one line, no traceback).
         """
         args = self.build_parser().parse_args(argv)
         logging.basicConfig(
@@ -189,4 +214,7 @@ class CommandLine:
         except (OrthosisError, OSError) as exc:
             sys.stderr.write(f"{self.prog} {args.command}: error: {exc}\n")
             return EXIT_USAGE
+        except KeyboardInterrupt:
+            sys.stderr.write(f"{self.prog} {args.command}: interrupted\n")
+            return EXIT_INTERRUPTED
         return status

@@ -118,7 +118,7 @@ def configure(p: argparse.ArgumentParser) -> None:
 EPILOG = """\
 input columns (header row; --columns maps other names onto these):
   time_s | time_ms | time_us      s    optional; the median interval gives the rate (any rate),
-                                       jitter up to +-40 % of a period is accepted, a longer
+                                       jitter up to +-45 % of a period is accepted, a longer
                                        interval is lost samples (estimated as invalid)
   ankle_angle_rad | _deg          rad  shank angle phi1 from the horizontal (90 deg upright)
   knee_flexion_rad | _deg         rad  knee flexion phi1 - phi2 (0 straight, about 95 deg seated)
@@ -194,9 +194,7 @@ def _print_summary(doc: dict[str, Any], stream: TextIO) -> None:
         f"{'on' if s['seat_calibration'] else 'off'}, SVF cutoff {s['cutoff_hz']:g} Hz\n"
     )
     v = s["valid_fraction"]
-    stream.write(
-        "  valid: " + ", ".join(f"{k} {100 * f:.1f} %" for k, f in v.items()) + "\n"
-    )
+    stream.write("  valid: " + ", ".join(f"{k} {100 * f:.1f} %" for k, f in v.items()) + "\n")
     p = s["peak_knee_nm"]
     stream.write(
         "  peak |knee torque| while valid: "
@@ -246,9 +244,7 @@ def run(args: argparse.Namespace) -> int:
             s = dataclasses.replace(s, estimator={**s.estimator, "cutoff_hz": cutoff_hz})
         from orthosis.io.estimate import check_cutoff
 
-        check_cutoff(
-            float(s.estimator.get("cutoff_hz", 40.0)), dt_s, args.input
-        )
+        check_cutoff(float(s.estimator.get("cutoff_hz", 40.0)), dt_s, args.input)
         return s.config(dt_s, has_shear)
 
     if args.cutoff_hz is not None and not (math.isfinite(args.cutoff_hz) and args.cutoff_hz > 0):
@@ -261,8 +257,12 @@ def run(args: argparse.Namespace) -> int:
         from orthosis.io.canlog import estimate_can_log
 
         result = estimate_can_log(
-            args.input, out, config_for=config_for, cutoff_hz=args.cutoff_hz,
-            start_s=args.start, end_s=args.end,
+            args.input,
+            out,
+            config_for=config_for,
+            cutoff_hz=args.cutoff_hz,
+            start_s=args.start,
+            end_s=args.end,
         )
     else:
         from orthosis.io.estimate import estimate_file

@@ -147,29 +147,55 @@ def _monte_carlo_table(doc: dict[str, Any], stream: TextIO) -> None:
             stream.write(f"{label:<6}{m:<18}{p['p5']:>12.4f}{p['p50']:>12.4f}{p['p95']:>12.4f}\n")
 
 
-class _ProgressBar:
-    """A text progress bar on stderr (redrawn in place on a terminal, every 10 % otherwise)."""
+#: The longest simulated run (s of simulated time): 1 kHz for 10 minutes is 600,000 samples and
+#: about 2 GB of plant, sensor and estimate arrays; beyond it a run cannot fit a 2-core, few-GB
+#: machine's patience or memory.
+MAX_DURATION_S = 600.0
+#: The largest Monte Carlo study (draws): about 0.1 s each for the paper's 3 s scenarios.
+MAX_MONTE_CARLO = 10_000
 
-    def __init__(self, label: str, stream: TextIO) -> None:
+
+class _Progress:
+    """Progress of a long run on stderr with tqdm (only on a terminal, or when verbose)."""
+
+    def __init__(self, label: str, stream: TextIO, enabled: bool) -> None:
         self.label = label
         self.stream = stream
-        self.tty = stream.isatty()
-        self.last_decile = -1
+        self.enabled = enabled
+        self.bar: Any = None
 
     def __call__(self, done: int, total: int) -> None:
-        width = 30
-        filled = width * done // total
-        bar = "#" * filled + "-" * (width - filled)
-        line = f"{self.label} [{bar}] {done}/{total}"
-        if self.tty:
-            self.stream.write("\r" + line + ("\n" if done == total else ""))
-            self.stream.flush()
-        else:
-            decile = 10 * done // total
-            if decile != self.last_decile:
-                self.last_decile = decile
-                self.stream.write(line + "\n")
-                self.stream.flush()
+        if not self.enabled:
+            return
+        if self.bar is None:
+            from tqdm import tqdm
+
+            self.bar = tqdm(total=total, desc=self.label, file=self.stream, unit="draw")
+        self.bar.update(done - self.bar.n)
+        if done == total:
+            self.bar.close()
+
+
+def _check_out_dir(out: Path) -> None:
+    """Fail before any work if OUT cannot become a directory we can write (nothing is created)."""
+    import os
+
+    if out.exists() and not out.is_dir():
+        raise UsageError(f"--out {out} exists and is not a directory")
+    parent = out
+    while not parent.exists():
+        parent = parent.parent
+    if not os.access(parent, os.W_OK | os.X_OK):
+        raise UsageError(f"--out {out}: {parent} is not writable")
+
+
+def _check_duration(scenario: Any) -> None:
+    duration = float(scenario.table["controller"]["duration_s"])
+    if not duration <= MAX_DURATION_S:
+        raise UsageError(
+            f"scenario {scenario.name}: controller.duration_s = {duration:g} s is above the cap "
+            f"of {MAX_DURATION_S:g} s of simulated time"
+        )
 
 
 def _parse_overrides(args: argparse.Namespace) -> dict[str, Any]:
@@ -201,10 +227,23 @@ def run(args: argparse.Namespace) -> int:
         return _run_monte_carlo(args, overrides)
     names: Sequence[str] = SCENARIO_NAMES if args.scenario in (None, "all") else [args.scenario]
     scenarios = [load_scenario(name, overrides, seed=args.seed) for name in names]
+    for sc in scenarios:
+        _check_duration(sc)
+        sc.estimator_config()  # validates the estimators' settings before anything is written
     if args.print_config:
+        if len(scenarios) == 1:
+            sys.stdout.write(f"# scenario {scenarios[0].name} (from {scenarios[0].source})\n")
+            sys.stdout.write(scenarios[0].to_toml() + "\n")
+            return 0
+        # One TOML file holds one scenario: several go into OUT/NAME.toml, each loadable.
+        _check_out_dir(args.out)
+        args.out.mkdir(parents=True, exist_ok=True)
         for sc in scenarios:
-            sys.stdout.write(f"# --- scenario {sc.name} (from {sc.source}) ---\n{sc.to_toml()}\n")
+            path = args.out / f"{sc.name}.toml"
+            path.write_text(f"# scenario {sc.name} (from {sc.source})\n{sc.to_toml()}\n")
+            sys.stdout.write(f"wrote {path}\n")
         return 0
+    _check_out_dir(args.out)
 
     from orthosis.recording import sensor_columns, write_csv
     from orthosis.sim.plant import PlantRecord
@@ -262,13 +301,23 @@ def _run_monte_carlo(args: argparse.Namespace, overrides: dict[str, Any]) -> int
 
     if args.monte_carlo < 1:
         raise UsageError("--monte-carlo N needs N >= 1")
+    if args.monte_carlo > MAX_MONTE_CARLO:
+        raise UsageError(
+            f"--monte-carlo N is capped at {MAX_MONTE_CARLO} draws, got {args.monte_carlo}"
+        )
     if args.scenario == "all":
         raise UsageError("--monte-carlo runs one scenario: give --scenario NAME")
     scenario = load_scenario(args.scenario or "mismatch", overrides, seed=args.seed)
+    _check_duration(scenario)
+    scenario.estimator_config()
+    if args.print_config:
+        sys.stdout.write(f"# scenario {scenario.name} (from {scenario.source})\n")
+        sys.stdout.write(scenario.to_toml() + "\n")
+        return 0
+    _check_out_dir(args.out)
     seed = scenario.seed if args.seed is None else args.seed
-    result = run_monte_carlo(
-        scenario, args.monte_carlo, seed, progress=_ProgressBar("Monte Carlo", sys.stderr)
-    )
+    progress = _Progress("Monte Carlo", sys.stderr, sys.stderr.isatty() or bool(args.verbose))
+    result = run_monte_carlo(scenario, args.monte_carlo, seed, progress=progress)
     out: Path = args.out
     out.mkdir(parents=True, exist_ok=True)
     doc = {"monte_carlo": result.to_json()}

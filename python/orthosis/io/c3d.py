@@ -76,15 +76,20 @@ def read_c3d(path: Path) -> Source:
         if label in ("RAnkleAngles", "LAnkleAngles"):
             x = 90.0 - x
         col = np.full(n, np.nan)
-        col[:: ratio][: x.size] = x[: (n + ratio - 1) // ratio]
+        col[::ratio][: x.size] = x[: (n + ratio - 1) // ratio]
         cols[ours] = col
         taken.add(ours)
     for j, label in enumerate(alabels):
         if label in cols:
             raise ConfigError(f"{path}: analog channel {label!r} appears twice")
         cols[label] = analogs[0, j, :].copy()
-    return Source(Path(path), tuple(cols), iter([Block(cols, 1)]), line_word="frame",
-                  metadata={"point_rate_hz": point_rate, "analog_rate_hz": arate})
+    return Source(
+        Path(path),
+        tuple(cols),
+        iter([Block(cols, 1)]),
+        line_word="frame",
+        metadata={"point_rate_hz": point_rate, "analog_rate_hz": arate},
+    )
 
 
 def write_c3d(

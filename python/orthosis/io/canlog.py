@@ -289,7 +289,9 @@ def estimate_can_log(
         "lost_samples": lost,
         "gaps": 0,
         "largest_gap_samples": 0,
-        "valid_fraction": {k.upper(): float(valid[i] / max(1, n_total)) for i, k in enumerate(names)},
+        "valid_fraction": {
+            k.upper(): float(valid[i] / max(1, n_total)) for i, k in enumerate(names)
+        },
         "peak_knee_nm": {k.upper(): peak[k] for k in names},
         "shear": bool(est.grf_shear),
         "seat_calibration": bool(est.seat_calibration),

@@ -172,7 +172,9 @@ def estimate_file(
                 }
             )
             if block.lost.any() and len(gap_spans) < 1000:
-                edges = np.flatnonzero(np.diff(np.concatenate(([0], block.lost.view(np.int8), [0]))))
+                edges = np.flatnonzero(
+                    np.diff(np.concatenate(([0], block.lost.view(np.int8), [0])))
+                )
                 for a, b in zip(edges[::2], edges[1::2], strict=True):
                     gap_spans.append((float(t_s[a]), float(t_s[b - 1])))
             if REFERENCE_COLUMN in block.extra:

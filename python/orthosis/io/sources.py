@@ -200,7 +200,9 @@ def csv_source(path: Path, *, block_rows: int = BLOCK_ROWS) -> Source:
             for df in frames:
                 if df.height == 0:
                     continue
-                cols = {n: df.get_column(n).to_numpy().astype(np.float64, copy=False) for n in names}
+                cols = {
+                    n: df.get_column(n).to_numpy().astype(np.float64, copy=False) for n in names
+                }
                 yield Block(cols, line)
                 line += df.height
         except pl.exceptions.PolarsError:

@@ -12,12 +12,15 @@ Columns
     (toe + heel)``, the shear in the same shares; the two forms give the same GRF torque.
 
 The rate
-    The sample period ``dt`` is the median interval between the first block's timestamps (up to
-    131,072 rows; any positive rate, not only whole microseconds), fixed for the run. Every row is
+    The sample period ``dt`` comes from the first block's timestamps (up to 131,072 rows; any
+    positive rate, not only whole microseconds): their median interval places the rows on sample
+    indices, and the least-squares slope of time over index refines it (the median of jittered
+    intervals is off by about jitter / sqrt(N), which the grid would accumulate); it is fixed for
+    the run. Every row is
     placed on the grid ``t0 + k dt`` by its interval to the previous row: an interval within
-    +-40 % of a whole number ``n >= 1`` of periods is jitter (``n = 1``) or ``n - 1`` lost samples
+    +-45 % of a whole number ``n >= 1`` of periods is jitter (``n = 1``) or ``n - 1`` lost samples
     (stepped with every input invalid and flagged ``lost``); anything else is an error naming the
-    line (a non-increasing time, two rows in one period, jitter beyond 40 %). The estimates carry
+    line (a non-increasing time, two rows in one period, jitter beyond 45 %). The estimates carry
     the grid's times.
 
 Several rates in one file
@@ -55,7 +58,7 @@ __all__ = [
 ]
 
 #: An interval may differ from a whole number of periods by this fraction of the period.
-JITTER_FRACTION = 0.4
+JITTER_FRACTION = 0.45
 #: The highest sample rate (sample times are whole microseconds).
 MAX_RATE_HZ = 1e6
 #: A column filled in fewer of the first block's rows than this is a slower stream.
@@ -108,7 +111,9 @@ def parse_columns(text: str | None) -> dict[str, str]:
         ours, sep, theirs = part.partition("=")
         ours, theirs = ours.strip(), theirs.strip()
         if not sep or not ours or not theirs:
-            raise ConfigError(f"--columns expects ours=theirs pairs separated by commas, got {part!r}")
+            raise ConfigError(
+                f"--columns expects ours=theirs pairs separated by commas, got {part!r}"
+            )
         if theirs in out:
             raise ConfigError(f"--columns maps {theirs!r} twice")
         out[theirs] = ours
@@ -270,7 +275,9 @@ class RecordingStream:
         self.total_form = "toe_normal_n" not in have and "normal_force_n" in have
         if self.total_form:
             if "cop_m" not in have:
-                raise ShapeError(f"{self.path}: normal_force_n needs cop_m (the centre of pressure)")
+                raise ShapeError(
+                    f"{self.path}: normal_force_n needs cop_m (the centre of pressure)"
+                )
             self.has_shear = "shear_force_n" in have
         else:
             for name in ("toe_normal_n", "heel_normal_n"):
@@ -319,7 +326,9 @@ class RecordingStream:
                 )
             return 1.0 / rate, 0.0
         if t.size < 2:
-            raise ShapeError(f"{self.path}: need at least two rows to know the sample rate from time_s")
+            raise ShapeError(
+                f"{self.path}: need at least two rows to know the sample rate from time_s"
+            )
         d = np.diff(t)
         self._check_increasing(d, first.first_line + 1)
         dt = _snap(float(np.median(d)))
@@ -338,7 +347,19 @@ class RecordingStream:
                 f"{self.path}: {self.time_column} advances by {dt:g} per row, a rate above "
                 f"{MAX_RATE_HZ:g} Hz: sample times are whole microseconds (is the unit right?)"
             )
-        return (1.0 / rate if rate is not None else dt), float(t[0])
+        if rate is not None:
+            return 1.0 / rate, float(t[0])
+        # Refine: the least-squares slope of time over sample index in the first block (the
+        # median of jittered intervals is off by about jitter / sqrt(N), which the grid would
+        # accumulate over the run).
+        steps = np.rint(d / dt)
+        if np.all(steps >= 1) and np.all(np.abs(d - steps * dt) <= JITTER_FRACTION * dt):
+            k = np.concatenate(([0.0], np.cumsum(steps)))
+            if k[-1] >= 2:
+                slope = float(np.polyfit(k, t, 1)[0])
+                if abs(slope - dt) < 0.05 * dt:
+                    dt = _snap(slope)
+        return dt, float(t[0])
 
     def _check_increasing(self, d: NDArray[np.float64], line0: int) -> None:
         bad = d <= 0.0
