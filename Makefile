@@ -149,6 +149,7 @@ simulate: dev ## The paper's four experiments offline: table, claims, figures an
 BENCH_ARGS ?=
 bench: dev valgrind ## Run the benchmarks (benchmarks/run.py): BENCHMARKS.md and bench.json
 	$(PY) benchmarks/run.py $(BENCH_ARGS)
+	$(PY) benchmarks/recordings.py
 
 # The deterministic regression gate of issue 6: callgrind's instruction count per step of the bundle
 # and of the node's per-cycle call (release build) against benchmarks/budget.json. It fails, never
