@@ -153,5 +153,7 @@ def test_ctrl_c_in_a_real_process_is_one_line() -> None:
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=60)
     assert proc.returncode == 130, err
-    assert err.strip().splitlines()[-1] == "orthosis simulate: interrupted"
+    # After the progress bar's last redraw: the one line of the interruption.
+    assert err.rstrip().endswith("orthosis simulate: interrupted")
+    assert err.count("interrupted") == 1
     assert "Traceback" not in err

@@ -156,7 +156,7 @@ MAX_MONTE_CARLO = 10_000
 
 
 class _Progress:
-    """Progress of a long run on stderr with tqdm (only on a terminal, or when verbose)."""
+    """Progress of a long run on stderr with tqdm (redrawn in place on a terminal)."""
 
     def __init__(self, label: str, stream: TextIO, enabled: bool) -> None:
         self.label = label
@@ -316,7 +316,7 @@ def _run_monte_carlo(args: argparse.Namespace, overrides: dict[str, Any]) -> int
         return 0
     _check_out_dir(args.out)
     seed = scenario.seed if args.seed is None else args.seed
-    progress = _Progress("Monte Carlo", sys.stderr, sys.stderr.isatty() or bool(args.verbose))
+    progress = _Progress("Monte Carlo", sys.stderr, True)
     result = run_monte_carlo(scenario, args.monte_carlo, seed, progress=progress)
     out: Path = args.out
     out.mkdir(parents=True, exist_ok=True)
