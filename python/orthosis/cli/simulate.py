@@ -173,7 +173,13 @@ class _Progress:
             self.bar = tqdm(total=total, desc=self.label, file=self.stream, unit="draw")
         self.bar.update(done - self.bar.n)
         if done == total:
+            self.close()
+
+    def close(self) -> None:
+        """End the bar's line (also when the run stops early, e.g. on Ctrl-C)."""
+        if self.bar is not None:
             self.bar.close()
+            self.bar = None
 
 
 def _check_out_dir(out: Path) -> None:
@@ -317,7 +323,10 @@ def _run_monte_carlo(args: argparse.Namespace, overrides: dict[str, Any]) -> int
     _check_out_dir(args.out)
     seed = scenario.seed if args.seed is None else args.seed
     progress = _Progress("Monte Carlo", sys.stderr, True)
-    result = run_monte_carlo(scenario, args.monte_carlo, seed, progress=progress)
+    try:
+        result = run_monte_carlo(scenario, args.monte_carlo, seed, progress=progress)
+    finally:
+        progress.close()
     out: Path = args.out
     out.mkdir(parents=True, exist_ok=True)
     doc = {"monte_carlo": result.to_json()}
