@@ -91,10 +91,11 @@ def main(argv: list[str] | None = None) -> int:
     lines = [
         BEGIN,
         "",
-        "`orthosis estimate` end to end (read, check, estimate, write CSV), each in a fresh process,",
-        "against a plain `polars.read_csv` of the same file (peak = the process's ru_maxrss):",
+        "`orthosis estimate` end to end (read, check, estimate, write CSV), each in a fresh",
+        "process, against a plain `polars.read_csv` of the same file (peak: ru_maxrss):",
         "",
-        "| rows | file MB | estimate rows/s | estimate peak MB | polars read rows/s | read peak MB |",
+        "| rows | file MB | estimate rows/s | estimate peak MB | polars read rows/s "
+        "| read peak MB |",
         "|---:|---:|---:|---:|---:|---:|",
     ]
     for e in results:

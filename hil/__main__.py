@@ -176,7 +176,7 @@ def _config(args: argparse.Namespace, **changes: Any) -> Any:
 
 
 def _check_fault_windows(config: Any) -> None:
-    """A fault scheduled at or after the end of the run would inject nothing: say so."""
+    """Refuse a fault scheduled at or after the end of the run (it would inject nothing)."""
     from orthosis.sim.scenarios import load_scenario
 
     duration_s = config.duration_s

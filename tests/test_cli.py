@@ -225,7 +225,7 @@ def test_recording_rejects_malformed_files(tmp_path: Path) -> None:
         "time_s,ankle_angle_rad,knee_flexion_rad,toe_normal_n,heel_normal_n\n"
         + "".join(f"{t},1.7,1.6,100,200\n" for t in (0.0, 0.001, 0.002, 0.0035, 0.0045))
     )
-    with pytest.raises(orthosis.SampleTimeError, match=":5: time_s jumps by 1.5 ms"):
+    with pytest.raises(orthosis.SampleTimeError, match=r":5: time_s jumps by 1\.5 ms"):
         read_recording(path)
 
 

@@ -22,7 +22,7 @@ README = Path(__file__).resolve().parents[1] / "README.md"
 
 @pytest.fixture(scope="module")
 def motion() -> dict[str, np.ndarray]:
-    """The noise scenario's 1 kHz sensors and estimates: the motion every other file is made of."""
+    """Simulate the noise scenario at 1 kHz: the motion every other file is made of."""
     r = run_scenario(load_scenario("noise"))
     t = r.sensors.time_us * 1e-6
     return {
@@ -35,7 +35,7 @@ def motion() -> dict[str, np.ndarray]:
 
 
 def _resampled(motion: dict[str, np.ndarray], rate: float, jitter_s: float, seed: int) -> dict:
-    """The 1 kHz motion at another rate, the timestamps jittered uniformly by +-jitter_s."""
+    """Resample the 1 kHz motion at another rate, the stamps jittered uniformly by +-jitter_s."""
     rng = np.random.default_rng(seed)
     n = int(motion["t"][-1] * rate)
     t = np.arange(n) / rate

@@ -100,7 +100,8 @@ class Recording:
     def time_us(self) -> NDArray[np.int64]:
         """Sample times, microseconds (the grid ``t0 + round(k dt)``, as ``Estimator.run``)."""
         n = self.samples.shape[0]
-        return self.t0_us + np.rint(np.arange(n) * (self.dt_s * 1e6)).astype(np.int64)
+        grid: NDArray[np.int64] = np.rint(np.arange(n) * (self.dt_s * 1e6)).astype(np.int64)
+        return self.t0_us + grid
 
 
 def _fmt(x: float) -> str:

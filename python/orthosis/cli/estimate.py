@@ -167,9 +167,10 @@ def _spec(args: argparse.Namespace) -> Any:
             known = ", ".join(f"{s}.{k}" for s, keys in sections.items() for k in keys)
             raise UsageError(f"--set: unknown estimator setting {key!r} (known: {known})")
         if section == "anthropometry":
-            spec = dataclasses.replace(spec, **{name: value})
+            spec = dataclasses.replace(spec, **{name: float(value)})  # type: ignore[arg-type]
         elif section in ("body", "foot"):
-            spec = dataclasses.replace(spec, **{section: {**getattr(spec, section), name: value}})
+            merged = {**getattr(spec, section), name: value}
+            spec = dataclasses.replace(spec, **{section: merged})  # type: ignore[arg-type]
         else:
             spec = dataclasses.replace(spec, estimator={**spec.estimator, name: value})
     return spec

@@ -168,7 +168,7 @@ class _Progress:
         if not self.enabled:
             return
         if self.bar is None:
-            from tqdm import tqdm
+            from tqdm import tqdm  # type: ignore[import-untyped]
 
             self.bar = tqdm(total=total, desc=self.label, file=self.stream, unit="draw")
         self.bar.update(done - self.bar.n)

@@ -49,7 +49,7 @@ def _messages(path: Path) -> Iterator[Any]:
 
 
 def cycles_of_log(path: Path, dt_s: float) -> Iterator[list[tuple[int, bytes]]]:
-    """The log's input frames, cycle by cycle (the module docstring's rule).
+    """Yield the log's input frames, cycle by cycle (the module docstring's rule).
 
     Parameters
     ----------

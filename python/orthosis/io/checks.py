@@ -95,7 +95,7 @@ class Checker:
         limit = max(5000.0, 6.0 * (self.leg_weight_n or 0.0))
         bad = b.valid[:, 2:3] & (np.abs(forces) > limit)
         if bad.any():
-            i, j = np.unravel_index(int(np.argmax(bad)), bad.shape)
+            i, j = (int(x) for x in np.unravel_index(int(np.argmax(bad)), bad.shape))
             name = ("toe_normal_n", "heel_normal_n", "toe_shear_n", "heel_shear_n")[j]
             if self.total_form:
                 name = "normal_force_n" if j < 2 else "shear_force_n"

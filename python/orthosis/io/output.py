@@ -1,4 +1,4 @@
-"""Writing estimates: CSV in blocks (polars), OpenSim ``.sto``, to a temporary file renamed on success.
+"""Estimates out: CSV in blocks (polars) or OpenSim ``.sto``, in a file renamed on success.
 
 :class:`AtomicOutput` opens ``.NAME.partial`` beside the target and renames it over the target only
 when the whole run succeeded; on an error the partial file is removed, so a failed run leaves

@@ -89,7 +89,7 @@ def _header(path: Path) -> list[str]:
 
 
 def _check_tail(path: Path) -> None:
-    """A file whose last line has no line end and an empty last cell was cut mid-write."""
+    """Refuse a file whose last line has no line end and an empty last cell (cut mid-write)."""
     with Path(path).open("rb") as fh:
         fh.seek(0, io.SEEK_END)
         size = fh.tell()
@@ -212,7 +212,7 @@ def csv_source(path: Path, *, block_rows: int = BLOCK_ROWS) -> Source:
 
 
 def _read_opensim(path: Path) -> Source:
-    """An OpenSim storage file: header lines up to ``endheader``, then a tab table."""
+    """Read an OpenSim storage file: header lines up to ``endheader``, then a tab table."""
     try:
         text = Path(path).read_text(encoding="utf-8-sig")
     except OSError as exc:

@@ -1,4 +1,4 @@
-"""The recording pipeline: the file's columns to the estimator's samples, block by block.
+"""The recording pipeline: the file's columns to the estimator's samples, in blocks.
 
 Columns
     ``--columns ours=theirs,...`` renames the file's columns to ours first. Ours (units in the name):
@@ -81,7 +81,7 @@ _TIME_SCALES = {"time_s": 1.0, "time_ms": 1e-3, "time_us": 1e-6}
 
 
 def _snap(dt: float) -> float:
-    """The period of a rate in whole micro-hertz when the median interval is that up to rounding.
+    """Snap to the period of a rate in whole micro-hertz where the interval is that to rounding.
 
     Timestamps written in decimal (``0.001 * k``) differ by the period only up to the last bits;
     snapping keeps ``1 kHz`` exactly ``0.001`` s, so a file read back estimates bit for bit as the
@@ -580,7 +580,7 @@ class RecordingStream:
         return out
 
     def describe(self) -> dict[str, Any]:
-        """The facts for the summary: rate, rows, gaps, slower streams."""
+        """Return the facts for the summary: rate, rows, gaps, slower streams."""
         s = self.stats
         return {
             "rows": s.rows,
