@@ -120,10 +120,11 @@ def _check_field_counts(path: Path, names: list[str]) -> None:
         while block := fh.read(1 << 24):
             buf = np.frombuffer(block, dtype=np.uint8)
             newline = np.flatnonzero(buf == 10)
-            commas = np.cumsum(buf == 44)
+            comma_at = np.flatnonzero(buf == 44)
             if newline.size:
-                before = np.concatenate(([0], commas[newline[:-1]]))
-                per_line = commas[newline] - before
+                # Commas before each newline, then per line.
+                upto = np.searchsorted(comma_at, newline)
+                per_line = np.diff(np.concatenate(([0], upto)))
                 per_line[0] += carry
                 lengths = np.diff(np.concatenate(([-1], newline)))
                 lengths[0] += line_len
@@ -133,10 +134,10 @@ def _check_field_counts(path: Path, names: list[str]) -> None:
                     bad[0] = False  # the header
                 if bad.any():
                     raise _locate_bad_cell(path, names)
-                carry = int(commas[-1] - commas[newline[-1]])
+                carry = int(comma_at.size - upto[-1])
                 line_len = int(buf.size - 1 - newline[-1])
             else:
-                carry += int(commas[-1]) if commas.size else 0
+                carry += int(comma_at.size)
                 line_len += buf.size
             first = False
     if line_len > 0 and carry != want:
