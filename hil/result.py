@@ -8,7 +8,7 @@ and the ``--json`` document of issue 4 item 7 (:meth:`RunResult.to_json`).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -17,6 +17,7 @@ from numpy.typing import NDArray
 
 from hil.config import ESTIMATORS, RigConfig
 from hil.timing import bus_load_pct, longest_run, percentiles_us
+from orthosis import _core
 from orthosis.errors import ShapeError
 from orthosis.metrics import METRIC_NAMES, knee_metrics
 from orthosis.sim.scenarios import Scenario
@@ -143,6 +144,13 @@ class RunResult:
     wall_s: float
     node_errors: dict[str, int]
     realtime: bool = False
+    #: The node core's sample totals (``stepped``, ``lost``, ...) and verdict counts.
+    sample_counts: dict[str, int] = field(default_factory=dict)
+    verdict_counts: dict[str, int] = field(default_factory=dict)
+    #: The samples as the plant's frames carry them (quantized), and their validity.
+    decoded: NDArray[np.float64] | None = None
+    decoded_valid: NDArray[np.bool_] | None = None
+
 
     @property
     def cycles(self) -> int:
@@ -164,9 +172,104 @@ class RunResult:
         """The reference knee torque: the total torque applied to the knee, N m."""
         return np.asarray(self.truth["knee_torque_nm"][: self.cycles], dtype=np.float64)
 
+    def stepped(self) -> dict[str, NDArray[Any]]:
+        """Return the node's estimate of every sample it stepped, by sample index.
+
+        Returns
+        -------
+        dict of str to ndarray
+            ``stepped`` (bool, N), ``complete`` (bool, N: every reading arrived within the
+            horizon), ``torque_nm`` (N, 3: ID, GRF, OBS knee torque), ``valid`` (N, 3).
+        """
+        n = self.cycles
+        stepped = np.zeros(n, dtype=bool)
+        complete = np.zeros(n, dtype=bool)
+        torque = np.full((n, 3), np.nan)
+        valid = np.zeros((n, 3), dtype=bool)
+        for s, comp, _inputs, nm, ok in self.history.get("stepped", []):
+            if 0 <= s < n:
+                stepped[s] = True
+                complete[s] = comp
+                torque[s] = nm
+                valid[s] = ok
+        return {"stepped": stepped, "complete": complete, "torque_nm": torque, "valid": valid}
+
     def wire_estimate(self, name: str) -> NDArray[np.float64]:
-        """Knee torque of one estimator as the node computed it over the wire, N m."""
-        return np.asarray(self.history[ESTIMATORS[name]], dtype=np.float64)
+        """Knee torque of one estimator as the node computed it over the wire, by sample, N m.
+
+        The node's estimate of each sample (whatever the cycle it was stepped in); the last few
+        samples of a run that the node had not stepped yet (they were still inside the delay
+        horizon) take the cycle's newest estimate.
+        """
+        st = self.stepped()
+        col = list(ESTIMATORS).index(name)
+        per_cycle = np.asarray(self.history[ESTIMATORS[name]], dtype=np.float64)
+        return np.where(st["stepped"], st["torque_nm"][:, col], per_cycle)
+
+    def wire_vs_decoded_max_nm(self) -> dict[str, float | None]:
+        """Largest |node - offline| over the decoded readings of the same samples, per estimator.
+
+        The offline run is :meth:`orthosis.Estimator.run` over the readings the plant's frames
+        carry (quantized as on the wire). The samples compared are those the node stepped with
+        every reading present, outside the settling window (the estimator's
+        ``id_settle_samples``) after a sample with a reading lost. None when no sample qualifies.
+        """
+        if self.decoded is None or self.decoded_valid is None:
+            return {name: None for name in ESTIMATORS}
+        st = self.stepped()
+        est = _core.Estimator(self.scenario.estimator_config())
+        window = est.id_settle_samples
+        n = min(self.cycles, self.decoded.shape[0])
+        off = est.run(self.decoded[:n], self.decoded_valid[:n], t0_us=0)
+        lost = st["stepped"][:n] & ~st["complete"][:n]
+        near_lost = np.zeros(n, dtype=bool)
+        for k in np.nonzero(lost)[0]:
+            near_lost[k : k + window + 1] = True
+        use = st["stepped"][:n] & st["complete"][:n] & ~near_lost
+        out: dict[str, float | None] = {}
+        for col, (name, key) in enumerate(_OFFLINE_KEYS.items()):
+            if not use.any():
+                out[name] = None
+                continue
+            d = np.abs(st["torque_nm"][:n, col] - np.asarray(off[key][:n, 1]))
+            out[name] = float(np.max(d[use]))
+        return out
+
+    def samples(self) -> dict[str, int]:
+        """Count the samples stepped, the readings rejected as LATE, the samples with one lost."""
+        return {
+            "stepped": int(self.sample_counts.get("stepped", 0)),
+            "late_rejected": int(self.verdict_counts.get("LATE", 0)),
+            "lost": int(self.sample_counts.get("lost", 0)),
+        }
+
+    def estimate_age_cycles(self) -> dict[str, float | None]:
+        """Age of the newest stepped sample per cycle (cycles): p50, p99, max."""
+        age = np.asarray(self.history.get("age", np.zeros(0)), dtype=np.float64)
+        age = age[age >= 0]
+        if age.size == 0:
+            return {"p50": None, "p99": None, "max": None}
+        return {
+            "p50": float(np.percentile(age, 50)),
+            "p99": float(np.percentile(age, 99)),
+            "max": float(np.max(age)),
+        }
+
+    def states(self) -> dict[str, int]:
+        """Cycles spent in each supervisor state."""
+        out: dict[str, int] = {}
+        for state in self.history["state"]:
+            out[str(state)] = out.get(str(state), 0) + 1
+        return out
+
+    def faults_raised(self) -> list[str]:
+        """Fault codes the node reported, in the order they first came (NONE left out)."""
+        seen: list[str] = []
+        for fault in self.history["fault"]:
+            f = str(fault)
+            if f not in ("NONE", "") and f not in seen:
+                seen.append(f)
+        return seen
 
     def offline_estimate(self, name: str) -> NDArray[np.float64]:
         """Knee torque of one estimator offline (same readings, no wire), N m."""
@@ -249,6 +352,11 @@ class RunResult:
             },
             "estimators": {name: a["wire"] for name, a in acc.items()},
             "assist": self.assist(),
+            "samples": self.samples(),
+            "estimate_age_cycles": self.estimate_age_cycles(),
+            "states": self.states(),
+            "faults_raised": self.faults_raised(),
+            "wire_vs_decoded_max_nm": self.wire_vs_decoded_max_nm(),
         }
         out: dict[str, Any] = _finite(doc)
         return out

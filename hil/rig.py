@@ -7,9 +7,9 @@ on another ``Bus`` of the same python-can ``virtual`` channel, behind the fault 
 (:mod:`hil.faults`) when the run has faults, the frame log, and one of the two clocks
 (:mod:`hil.clock`):
 
-- **lockstep** (default): one thread; per cycle the plant sends at ``t_n``, the node runs its cycle,
-  the drive takes the command and the plant integrates the step (:meth:`Rig.step`).
-  Deterministic.
+- **lockstep** (default): one thread; per cycle the node sends its SYNC (the command of the cycle
+  before) at ``t_n``, the drive takes it, the sensors sample on it and the plant node sends, the
+  node runs its cycle and the plant integrates the step (:meth:`Rig.step`). Deterministic.
 - **paced**: the plant in the calling thread, the node in its own; both on one wall clock with
   absolute deadlines (:meth:`Rig.run_paced`). While a paced run lasts, the interpreter's thread
   switch interval is shortened (a waiting thread gets the GIL within 100 us instead of 5 ms) and
@@ -66,9 +66,9 @@ Frame = tuple[int, bytes]
 #: ``n`` (in sending order: DriveFeedback, JointEncoder, Insole).
 Edit = Callable[[int, list[Frame]], list[Frame]]
 
-#: In a paced run the plant stops waiting for the command this long before the next sample
-#: instant, to integrate the step and encode the next frames, us.
-PLANT_GUARD_US = 350
+#: In a paced run the plant's sensors wait this long after the sample instant for the node's
+#: SYNC (its command frame, sent at the instant) before they sample on the last one, us.
+PLANT_SYNC_WAIT_US = 400
 
 #: Thread switch interval during a paced run, s (CPython's default is 5 ms).
 PACED_SWITCH_INTERVAL_S = 1e-4
@@ -245,6 +245,9 @@ class Rig:
         clock = self.clock
         assert isinstance(clock, LockstepClock)
         clock.set_time_us(t_us)
+        # SYNC n (the command of cycle n - 1): the drive applies it, the sensors sample on it.
+        self.node.send_sync(n)
+        self.plant_node.take_commands(t_us)
         pending = self.plant_node.prepare(n)
         if self.edit is not None:
             # prepare() returns the list transmit() sends: the edit replaces its content.
@@ -253,8 +256,7 @@ class Rig:
                 FrameMessage(arbitration_id=i, is_extended_id=i > 0x7FF, data=d) for i, d in edited
             ]
         self.plant_send_ns[n] = self.plant_node.transmit()
-        res = self.node.run_cycle(n)
-        self.plant_node.take_commands(t_us)
+        res = self.node.run_cycle(n, sync_sent=True)
         self.plant_node.advance(n, t_us)
         rec = self.record
         rec.limit_nm.append(res.limit_nm if res is not None else math.nan)
@@ -439,15 +441,16 @@ def _run_paced(
             clock.t0_ns = earliest_t0_ns
         clock.start()
         thread.start()
-        plant_node.prepare(0)
         for n in range(n_cycles):
             clock.wait_until(n * dt_us)
-            plant_send_ns[n] = plant_node.transmit()
-            until = (n + 1) * dt_us - PLANT_GUARD_US
+            # The sensors sample on the SYNC of cycle n (the node's command frame, sent at t_n):
+            # wait for it up to PLANT_SYNC_WAIT_US; when it is late they sample on the last one
+            # (and the node finds a second reading of that sample: REPEATED, this one lost).
+            until = n * dt_us + PLANT_SYNC_WAIT_US
             plant_node.take_commands(clock.now_us(), timeout_s=clock.recv_timeout_s(until))
+            plant_node.prepare(n)
+            plant_send_ns[n] = plant_node.transmit()
             plant_node.advance(n, clock.now_us())
-            if n + 1 < n_cycles:
-                plant_node.prepare(n + 1)
             if failure:
                 break
         thread.join(timeout=5.0)

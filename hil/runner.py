@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import time
 from datetime import UTC, datetime
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 
@@ -79,6 +79,8 @@ def run(config: RigConfig) -> RunResult:
         truth["samples"], truth["valid"], t0_us=0
     )
     history = node.history.arrays()
+    # Every stepped sample, in order (tuples; see orthosis.node.NodeHistory.stepped).
+    history["stepped"] = cast(Any, node.history.stepped)
     result = RunResult(
         config=config,
         scenario=scenario,
@@ -99,6 +101,10 @@ def run(config: RigConfig) -> RunResult:
         wall_s=wall_s,
         node_errors=dict(node.errors),
         realtime=realtime,
+        sample_counts=dict(rig.core.sample_counts()),
+        verdict_counts=dict(rig.core.verdict_counts()),
+        decoded=np.asarray(plant_node.decoded, dtype=np.float64).reshape(-1, 6),
+        decoded_valid=np.asarray(truth["valid"], dtype=bool)[: len(plant_node.decoded)],
     )
     log = rig.log
     if config.log_path is not None and log is not None:

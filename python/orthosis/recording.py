@@ -100,7 +100,8 @@ class Recording:
     def time_us(self) -> NDArray[np.int64]:
         """Sample times, microseconds (the grid ``t0 + round(k dt)``, as ``Estimator.run``)."""
         n = self.samples.shape[0]
-        return self.t0_us + np.rint(np.arange(n) * (self.dt_s * 1e6)).astype(np.int64)
+        grid: NDArray[np.int64] = np.rint(np.arange(n) * (self.dt_s * 1e6)).astype(np.int64)
+        return self.t0_us + grid
 
 
 def _fmt(x: float) -> str:
@@ -149,7 +150,7 @@ def read_recording(
     """Read a recording whole (CSV, OpenSim ``.mot``/``.sto`` or C3D; columns above).
 
     The sample period is the median interval of the timestamps (any positive rate); rows are
-    placed on that grid with jitter up to +-40 % of a period, and a longer interval is lost
+    placed on that grid with jitter up to +-45 % of a period, and a longer interval is lost
     samples, stepped invalid (see :mod:`orthosis.io.stream`). For long files,
     ``orthosis estimate`` (:func:`orthosis.io.estimate.estimate_file`) streams instead.
 

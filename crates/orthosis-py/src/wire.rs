@@ -227,34 +227,41 @@ fn encoded_bytes<'py>(
 /// `sample` is ``[ankle, knee_flexion, toe_normal, heel_normal, toe_shear, heel_shear]`` (rad,
 /// rad, N, N, N, N), a row of ``Estimator.run``'s input; `valid` is ``(ankle, knee, insole)``
 /// (default all valid): an invalid input goes out with its sensor's fault flag set. Out-of-range values are clamped to
-/// the DBC range, or raise with `strict=True`; a non-finite value raises.
+/// the DBC range, or raise with `strict=True`; a non-finite value raises. `sync` is the counter
+/// of the SYNC (KneeTorqueCommand) the sample was taken on, echoed in both frames (15: no SYNC
+/// seen yet; default: `counter`, as for sensors that count their frames from the node's first
+/// SYNC).
 #[pyfunction]
-#[pyo3(signature = (sample, counter, valid=None, strict=false))]
+#[pyo3(signature = (sample, counter, valid=None, strict=false, sync=None))]
 fn wire_encode_sample<'py>(
     py: Python<'py>,
     sample: [f64; 6],
     counter: u8,
     valid: Option<(bool, bool, bool)>,
     strict: bool,
+    sync: Option<u8>,
 ) -> PyResult<Vec<(u16, Bound<'py, PyBytes>)>> {
     let [ankle, knee, toe_normal_n, heel_normal_n, toe_shear_n, heel_shear_n] = sample;
     let (ankle_ok, knee_ok, insole_ok) = valid.unwrap_or((true, true, true));
-    let frames = SampleFrames::new(&Sample {
-        time_us: 0,
-        ankle_angle_rad: ankle,
-        knee_flexion_rad: knee,
-        insole: InsoleForces {
-            toe_normal_n,
-            heel_normal_n,
-            toe_shear_n,
-            heel_shear_n,
+    let frames = SampleFrames::new(
+        &Sample {
+            time_us: 0,
+            ankle_angle_rad: ankle,
+            knee_flexion_rad: knee,
+            insole: InsoleForces {
+                toe_normal_n,
+                heel_normal_n,
+                toe_shear_n,
+                heel_shear_n,
+            },
+            valid: InputValidity {
+                ankle: ankle_ok,
+                knee: knee_ok,
+                insole: insole_ok,
+            },
         },
-        valid: InputValidity {
-            ankle: ankle_ok,
-            knee: knee_ok,
-            insole: insole_ok,
-        },
-    });
+        sync_echo(py, sync, counter)?,
+    );
     let [enc, ins] = frames
         .encode(self::counter(py, counter)?)
         .map_err(|e| frame_error(py, format!("sample: {e}")))?;
@@ -265,6 +272,16 @@ fn wire_encode_sample<'py>(
         ),
         (INSOLE_ID, encoded_bytes(py, "Insole", &ins, strict)?),
     ])
+}
+
+/// The SYNC counter a sample's frames echo: `sync` (0..14, or 15 = no SYNC seen yet), or the
+/// frames' own alive counter when not given.
+fn sync_echo(py: Python<'_>, sync: Option<u8>, counter: u8) -> PyResult<Option<AliveCounter>> {
+    match sync {
+        None => Ok(Some(self::counter(py, counter)?)),
+        Some(AliveCounter::INVALID) => Ok(None),
+        Some(s) => Ok(Some(self::counter(py, s)?)),
+    }
 }
 
 /// The alive counter of frame number `n` (0 for the first) of a sender that starts at 0 and

@@ -89,7 +89,7 @@ def _header(path: Path) -> list[str]:
 
 
 def _check_tail(path: Path) -> None:
-    """A file whose last line has no line end and an empty last cell was cut mid-write."""
+    """Refuse a file whose last line has no line end and an empty last cell (cut mid-write)."""
     with Path(path).open("rb") as fh:
         fh.seek(0, io.SEEK_END)
         size = fh.tell()
@@ -120,10 +120,11 @@ def _check_field_counts(path: Path, names: list[str]) -> None:
         while block := fh.read(1 << 24):
             buf = np.frombuffer(block, dtype=np.uint8)
             newline = np.flatnonzero(buf == 10)
-            commas = np.cumsum(buf == 44)
+            comma_at = np.flatnonzero(buf == 44)
             if newline.size:
-                before = np.concatenate(([0], commas[newline[:-1]]))
-                per_line = commas[newline] - before
+                # Commas before each newline, then per line.
+                upto = np.searchsorted(comma_at, newline)
+                per_line = np.diff(np.concatenate(([0], upto)))
                 per_line[0] += carry
                 lengths = np.diff(np.concatenate(([-1], newline)))
                 lengths[0] += line_len
@@ -133,10 +134,10 @@ def _check_field_counts(path: Path, names: list[str]) -> None:
                     bad[0] = False  # the header
                 if bad.any():
                     raise _locate_bad_cell(path, names)
-                carry = int(commas[-1] - commas[newline[-1]])
+                carry = int(comma_at.size - upto[-1])
                 line_len = int(buf.size - 1 - newline[-1])
             else:
-                carry += int(commas[-1]) if commas.size else 0
+                carry += int(comma_at.size)
                 line_len += buf.size
             first = False
     if line_len > 0 and carry != want:
@@ -200,7 +201,9 @@ def csv_source(path: Path, *, block_rows: int = BLOCK_ROWS) -> Source:
             for df in frames:
                 if df.height == 0:
                     continue
-                cols = {n: df.get_column(n).to_numpy().astype(np.float64, copy=False) for n in names}
+                cols = {
+                    n: df.get_column(n).to_numpy().astype(np.float64, copy=False) for n in names
+                }
                 yield Block(cols, line)
                 line += df.height
         except pl.exceptions.PolarsError:
@@ -210,7 +213,7 @@ def csv_source(path: Path, *, block_rows: int = BLOCK_ROWS) -> Source:
 
 
 def _read_opensim(path: Path) -> Source:
-    """An OpenSim storage file: header lines up to ``endheader``, then a tab table."""
+    """Read an OpenSim storage file: header lines up to ``endheader``, then a tab table."""
     try:
         text = Path(path).read_text(encoding="utf-8-sig")
     except OSError as exc:

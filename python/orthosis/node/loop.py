@@ -141,6 +141,7 @@ class EstimatorNode:
         #: CAN IDs of the input frames a cycle waits for.
         self.input_ids: frozenset[int] = frozenset(wire.frame_id(name) for name in names)
         self.status_id = wire.frame_id("EstimatorStatus")
+        self.command_id = wire.frame_id("KneeTorqueCommand")
         self.history = NodeHistory()
         #: Counters of bus errors (receive, send) and core errors.
         self.errors: dict[str, int] = {"recv": 0, "send": 0, "core": 0}
@@ -168,6 +169,7 @@ class EstimatorNode:
         #: Whether the last :meth:`run` had SCHED_FIFO.
         self.realtime = False
         self._started = False
+        self._sync_ns = 0
 
     @property
     def phase_us(self) -> float:
@@ -186,7 +188,6 @@ class EstimatorNode:
 
     def _collect(self, n: int) -> tuple[list[can.Message], bool]:
         clock, port = self.clock, self.port
-        clock.begin_cycle(n)
         t_n = n * clock.dt_us
         close_at = t_n + clock.dt_us - self.close_guard_us
         missing = set(self.input_ids)
@@ -267,13 +268,41 @@ class EstimatorNode:
             frames.append(msg)
             self.port.emit(msg)
 
-    def run_cycle(self, n: int) -> _core.CycleResult | None:
-        """Run cycle `n`: collect its frames, call the core, send the command, log.
+    def send_sync(self, n: int) -> int:
+        """Wait for cycle `n`'s sample instant and send its SYNC.
+
+        The node is the bus's time master: at the sample instant, before any computation, it
+        sends the SYNC of the cycle, which is the command computed in the previous cycle (an OFF
+        command before the first). The sensors sample on it and echo its counter; the drive
+        applies it (a fixed one-cycle command delay).
+
+        Parameters
+        ----------
+        n : int
+            Cycle index.
+
+        Returns
+        -------
+        int
+            :func:`time.perf_counter_ns` when the ``send()`` returned (0: not sent).
+        """
+        if not self._started:
+            self.clock.start()
+            self._started = True
+        self.clock.begin_cycle(n)
+        self._sync_ns = self._send(n, self.command_id, self.core.sync_frame())
+        return self._sync_ns
+
+    def run_cycle(self, n: int, sync_sent: bool = False) -> _core.CycleResult | None:
+        """Run cycle `n`: send its SYNC, collect its frames, call the core, log.
 
         Parameters
         ----------
         n : int
             Cycle index; its sample instant is ``n * dt`` after the clock's origin.
+        sync_sent : bool
+            :meth:`send_sync` has already sent the cycle's SYNC (the lockstep rig lets the plant
+            take it before the sensors sample).
 
         Returns
         -------
@@ -284,6 +313,7 @@ class EstimatorNode:
         if not self._started:
             self.clock.start()
             self._started = True
+        sync_ns = self._sync_ns if sync_sent else self.send_sync(n)
         frames, complete = self._collect(n)
         passed = frames_of(frames)
         local_rejects = len(frames) - len(passed)
@@ -302,15 +332,16 @@ class EstimatorNode:
         # core call, not the interpreter around it); the Python-side figure when the core raised.
         call_us = res.call_ns * 1e-3 if res is not None else (t1 - t0) * 1e-3
         self._last_call_us = self.clock.call_charge_us(call_us)
-        send_ns = 0
         rejected = local_rejects
+        # The command is ready now; it goes out as the next cycle's SYNC.
+        send_ns = time.perf_counter_ns() if res is not None else 0
         if res is not None:
             rejected += sum(1 for v in res.verdicts if v != 0)
-            send_ns = self._send(n, res.command_id, res.command)
             if res.status is not None:
                 self._send(n, self.status_id, res.status)
-        # Deadline (DESIGN.md section 3a): the command of cycle n must be sent before t_n + dt.
-        late = send_ns == 0 or self.clock.now_us() >= (n + 1) * self.clock.dt_us
+        # Deadline (docs/design.md section 3a): the command of cycle n must be ready before
+        # t_n + dt, when it goes out as SYNC n + 1.
+        late = res is None or self.clock.now_us() >= (n + 1) * self.clock.dt_us
         self._missed_previous = late
         self.deadline_misses += int(late)
         self._miss_run = self._miss_run + 1 if late else 0
@@ -323,6 +354,7 @@ class EstimatorNode:
         self.frames_rejected += rejected
         if self.keep_history:
             self.history.append(n, res, call_us, send_ns, late, complete, len(frames), rejected)
+            self.history.sync_ns.append(sync_ns)
         return res
 
     def _send(self, n: int, can_id: int, data: bytes) -> int:
