@@ -92,37 +92,57 @@ def replay(log_path: str | Path) -> ReplayResult:
     command_id = wire.frame_id("KneeTorqueCommand")
     status_id = wire.frame_id("EstimatorStatus")
     out = ReplayResult(clock=str(clock["kind"]))
-    pending = []
-    last_status: bytes | None = None
-    n = first
+    # The node sends each cycle's SYNC (the previous cycle's command) first, then receives the
+    # cycle's frames and sends its status: a cycle is a SYNC and what follows it up to the next.
+    pending: list[Any] = []
+    statuses: list[bytes] = []
+    n: int | None = None
+
+    def close_cycle(sync: bytes | None) -> None:
+        # Run cycle n on its frames; its command must be the next SYNC (if there is one).
+        assert n is not None
+        res = core.cycle(
+            n,
+            frames_of(pending),
+            last_call_us=call_cost if n > first else 0.0,
+            missed_deadline=(n - 1) in late,
+        )
+        status = None if res.status is None else bytes(res.status)
+        if statuses != ([] if status is None else [status]):
+            out.status_mismatches.append(n)
+        if sync is not None:
+            out.commands.append(bytes(res.command))
+            out.logged_commands.append(sync)
+            if bytes(res.command) != sync:
+                out.command_mismatches.append(n)
+
     for msg in messages:
         if msg.is_rx:
+            if n is None:
+                raise LogError(f"{log_path}: a received frame before the node's first SYNC")
             pending.append(msg)
             continue
         data = bytes(msg.data)
         if msg.arbitration_id == command_id:
-            res = core.cycle(
-                n,
-                frames_of(pending),
-                last_call_us=call_cost if n > first else 0.0,
-                missed_deadline=(n - 1) in late,
-            )
-            out.commands.append(bytes(res.command))
-            out.logged_commands.append(data)
-            if bytes(res.command) != data:
-                out.command_mismatches.append(n)
-            last_status = None if res.status is None else bytes(res.status)
-            pending = []
-            n += 1
+            if n is None:
+                n = first
+                if data != bytes(core.sync_frame()):
+                    out.command_mismatches.append(first - 1)
+            else:
+                close_cycle(data)
+                n += 1
+            pending, statuses = [], []
         elif msg.arbitration_id == status_id:
-            if last_status != data:
-                out.status_mismatches.append(n - 1)
+            statuses.append(data)
         else:
             raise LogError(
                 f"{log_path}: the node sent a frame 0x{msg.arbitration_id:03X} that is neither "
                 "a command nor a status"
             )
-    if pending:
-        raise LogError(f"{log_path}: {len(pending)} received frames after the last command")
+    if n is None:
+        raise LogError(f"{log_path}: no SYNC (command frame) in the log")
+    # The last cycle: its command was never sent (the run ended).
+    close_cycle(None)
+    n += 1
     out.cycles = n - first
     return out

@@ -21,6 +21,8 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+import orthosis
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -61,8 +63,10 @@ def _run(filt: NumpyEkf | FilterpyEkf, samples: np.ndarray, u: np.ndarray) -> tu
 @pytest.mark.parametrize("kind", [NumpyEkf, FilterpyEkf], ids=["numpy", "filterpy"])
 def test_baseline_reproduces_core_estimates(kind: type[NumpyEkf] | type[FilterpyEkf]) -> None:
     cfg, samples, out, p0_core = _scenario()
-    # every reading valid: the baselines implement the all-valid path only
-    assert out["valid"].all() and out["obs_updated"].all()
+    # every reading valid: the baselines implement the all-valid path only (ID is flagged
+    # valid only after the SVF's settling window, the observer from the first sample)
+    settle = orthosis.Estimator(cfg).id_settle_samples
+    assert out["valid"][settle:].all() and out["valid"][:, 1:].all() and out["obs_updated"].all()
     model = LegModel.from_body(cfg.body.to_dict(), cfg.seat_clearance)
     filt = kind(model, cfg.dt, tuple(cfg.process_noise), tuple(cfg.measurement_noise))
     scale = np.sqrt(np.outer(np.diag(p0_core), np.diag(p0_core)))

@@ -76,7 +76,17 @@ def test_json_output_has_exactly_the_keys_of_the_issue() -> None:
         "frames",
         "estimators",
         "assist",
+        "samples",
+        "estimate_age_cycles",
+        "states",
+        "faults_raised",
+        "wire_vs_decoded_max_nm",
     }
+    assert doc["samples"] == {"stepped": 3001, "late_rejected": 0, "lost": 0}
+    assert doc["estimate_age_cycles"] == {"p50": 0.0, "p99": 0.0, "max": 0.0}
+    assert doc["states"] == {"STANDBY": 249, "ASSIST": 2752} and doc["faults_raised"] == []
+    assert set(doc["wire_vs_decoded_max_nm"]) == {"ID", "GRF", "OBS"}
+    assert all(v <= 1e-9 for v in doc["wire_vs_decoded_max_nm"].values())
     for key in ("latency_us", "cycle_call_us"):
         assert set(doc[key]) == {"p50", "p99", "p999", "max"}
         assert 0.0 < doc[key]["p50"] <= doc[key]["p99"] <= doc[key]["p999"] <= doc[key]["max"]
@@ -126,8 +136,11 @@ def test_the_log_holds_every_frame_received_and_sent(
     # The faults changed what arrived: frames were dropped and repeated, some rejected.
     assert res.frames_received != res.frames_sent
     assert res.frames_rejected > 0
+    # Each cycle's SYNC is the previous cycle's command (the first an OFF command); the last
+    # cycle's command is never sent.
     commands = [bytes(m.data) for m in tx if m.arbitration_id == wire.frame_id("KneeTorqueCommand")]
-    assert commands == list(res.history["commands"])
+    assert commands[1:] == list(res.history["commands"])[:-1]
+    assert commands[0] == bytes(_core.NodeCore().sync_frame())
 
 
 @pytest.mark.parametrize("fmt", ["blf", "asc", "log"])
@@ -138,7 +151,7 @@ def test_lockstep_replay_gives_identical_commands(
     out = replay(path)
     assert out.cycles == res.cycles
     assert out.identical
-    assert out.commands == list(res.history["commands"])
+    assert out.commands == list(res.history["commands"])[:-1]
 
 
 def test_replay_detects_a_different_node(
@@ -208,10 +221,17 @@ def test_silence_on_a_schedule_removes_exactly_its_frames() -> None:
     res = run(RigConfig(scenario="noise", faults=(parse_fault("silence:insole@1.2s+30ms"),)))
     assert res.injected == {"silence:insole@1.2s+30ms": 30}
     assert res.frames_received == res.frames_sent - 30
-    insole_valid = res.history["inputs_valid"][:, 2]
-    # Cycles 1200..1229 have no insole frame; the insole is valid just before and just after.
-    assert not insole_valid[1200:1230].any()
-    assert insole_valid[1190:1200].all() and insole_valid[1230]
+    # Samples 1200..1229 have no insole reading; it is valid just before and just after. The node
+    # steps each of those samples once it leaves the delay horizon (H cycles after its SYNC).
+    h = res.config.node_kwargs().get("delay_horizon_cycles", _core.NodeConfig().delay_horizon_cycles)
+    insole_valid = {s: inputs[2] for s, _c, inputs, _nm, _ok in res.history["stepped"]}
+    assert not any(insole_valid[k] for k in range(1200, 1230))
+    assert all(insole_valid[k] for k in range(1190, 1200)) and insole_valid[1230]
+    # While the insole is silent the newest stepped sample is h cycles old: the node waits h
+    # cycles for each reading before it steps the sample without it; then it is back to 0.
+    assert set(res.history["age"][1200 + h : 1230]) == {h}
+    assert set(res.history["age"][1240:1300]) == {0}
+    assert res.samples() == {"stepped": res.cycles, "late_rejected": 0, "lost": 30}
 
 
 def test_random_faults_are_deterministic_and_at_their_rate() -> None:

@@ -106,6 +106,7 @@ def test_node_on_a_bus_of_its_own_matches_the_core(frames_600: list[list[can.Mes
     bus = ScriptBus()
     node = EstimatorNode(bus, _config(), clock=LockstepClock(1000))
     reference = orthosis.NodeCore(_config())
+    reference_first = reference.sync_frame()
     expected = []
     for n, frames in enumerate(frames_600):
         bus.queue.extend(frames)
@@ -116,8 +117,9 @@ def test_node_on_a_bus_of_its_own_matches_the_core(frames_600: list[list[can.Mes
     bus.shutdown()
     commands = [m for m in bus.sent if m.arbitration_id == COMMAND]
     status = [m for m in bus.sent if m.arbitration_id == STATUS]
-    # One command per cycle and a status every tenth: exactly what the core gave, bit for bit.
-    assert [bytes(m.data) for m in commands] == expected
+    # One command per cycle, sent as the next cycle's SYNC (the first an OFF command), and a
+    # status every tenth: exactly what the core gave, bit for bit.
+    assert [bytes(m.data) for m in commands] == [bytes(reference_first)] + expected[:-1]
     assert len(status) == 60
     h = node.history.arrays()
     assert h["cycle"].tolist() == list(range(600))
@@ -125,9 +127,10 @@ def test_node_on_a_bus_of_its_own_matches_the_core(frames_600: list[list[can.Mes
     assert node.frames_received == 1800 and node.frames_rejected == 0
     # After the 250-cycle start-up the node assists (the noise scenario sits still until 0.5 s).
     assert set(h["state"][300:]) == {"ASSIST"}
+    # The last command sent is the SYNC of the last cycle: the command of the one before.
     decoded = _core.wire_decode(COMMAND, bytes(commands[-1].data), choices=True)
     assert decoded["Mode"] == "ASSIST"
-    assert decoded["KneeTorqueSetpoint"] == pytest.approx(h["command_nm"][-1], abs=0.005)
+    assert decoded["KneeTorqueSetpoint"] == pytest.approx(h["command_nm"][-2], abs=0.005)
 
 
 def test_bad_frames_never_raise_and_are_counted(frames_600: list[list[can.Message]]) -> None:
@@ -424,8 +427,9 @@ def test_a_node_without_a_drive_does_not_wait_for_drive_feedback(
 ) -> None:
     # Issue 10, item 7: require_drive_feedback=False is read from the NodeConfig (it was always
     # taken as True). On a bus without a drive, the node closes each cycle as soon as the encoder
-    # and insole frames are in and sends at t_n; a node that requires the feedback waits for it
-    # until the close time t_n + 700 us in every cycle.
+    # and insole frames are in (its status goes out at t_n); a node that requires the feedback
+    # waits for it until the close time t_n + 700 us in every cycle. Either sends its SYNC (the
+    # previous command) at t_n.
     clock = LockstepClock(1000)
     bus = TimedBus(clock)
     config = orthosis.NodeConfig(
@@ -441,13 +445,16 @@ def test_a_node_without_a_drive_does_not_wait_for_drive_feedback(
     bus.shutdown()
     h = node.history.arrays()
     sent = zip(sends.us, bus.sent, strict=True)
+    sent = list(sent)
     commands_at = [t for t, m in sent if m.arbitration_id == COMMAND]
+    status_at = [t for t, m in sent if m.arbitration_id == STATUS]
     assert len(commands_at) == 600 and not h["late"].any()
+    assert commands_at == [n * 1000 for n in range(600)]
     if required:
         assert not h["complete"].any()
-        assert commands_at == [n * 1000 + 700 for n in range(600)]
+        assert status_at == [n * 1000 + 700 for n in range(0, 600, 10)]
         assert h["state"][-1] == "SAFE_STOP" and h["fault"][-1] == "DRIVE_TIMEOUT"
     else:
         assert h["complete"].all()
-        assert commands_at == [n * 1000 for n in range(600)]
+        assert status_at == [n * 1000 for n in range(0, 600, 10)]
         assert set(h["state"][300:]) == {"ASSIST"}

@@ -206,7 +206,34 @@ def test_invalid_angles_predict_only(
     assert not np.any(out["obs_updated"][both_bad])  # no encoder: predict only
     assert np.all(out["obs_updated"][~angle_bad])
     assert not np.any(out["valid"][angle_bad, 0])  # ID flagged whenever an angle is missing
-    assert np.all(out["valid"][~angle_bad, 0])
+    # ... and until the SVF has settled again: valid exactly when both angles were valid for
+    # the last id_settle_samples samples (the start included).
+    settle = orthosis.Estimator(orthosis.EstimatorConfig(body=ref_body, foot=foot)).id_settle_samples
+    run = 0
+    expected = np.zeros(n, dtype=bool)
+    for k in range(n):
+        run = 0 if angle_bad[k] else run + 1
+        expected[k] = run >= settle
+    np.testing.assert_array_equal(out["valid"][:, 0], expected)
+    # The observer stays valid through at most 5 predict-only samples; after a longer run it is
+    # invalid for as many valid samples as the run was long (10 after the 10 lost ankle
+    # samples, 50 after the 50 mid-rise).
+    expected_obs = np.ones(n, dtype=bool)
+    gap = recover = 0
+    for k in range(n):
+        if angle_bad[k]:
+            gap += 1
+        else:
+            if gap > 5:
+                recover = min(gap, 100)
+            elif recover:
+                recover -= 1
+            gap = 0
+        expected_obs[k] = gap <= 5 and recover == 0
+    np.testing.assert_array_equal(out["valid"][:, 2], expected_obs)
+    assert not out["valid"][305:320, 2].any() and out["valid"][320, 2]
+    assert not out["valid"][905:1000, 2].any() and out["valid"][1000, 2]
+
     for key in ("id", "grf", "obs", "disturbance", "state", "svf"):
         assert np.all(np.isfinite(out[key])), key
     # Invalid forces: the GRF torque holds its last valid value (DESIGN.md section 3a).
@@ -225,14 +252,15 @@ def test_single_invalid_angle_predicts_only(ref_body: orthosis.BodyParams, which
     est = orthosis.Estimator(orthosis.EstimatorConfig(body=ref_body))
     seated = [ref_body.phi1_0, ref_body.phi1_0 - ref_body.phi2_0]
     forces = [60.0, 44.0, -5.0, -3.0]
-    for k in range(20):
+    settle = est.id_settle_samples
+    for k in range(settle):
         e = est.step(k * 1000, *seated, *forces)
-        assert e.obs_updated and e.id_valid
+        assert e.obs_updated and e.id_valid == (k + 1 >= settle)
     bad = list(seated)
     bad[which] = float("nan")
     flags = [True, True, True]
     flags[which] = False
-    e = est.step(20_000, *bad, *forces, *flags)
+    e = est.step(settle * 1000, *bad, *forces, *flags)
     # DESIGN.md section 3a: "with an invalid angle the EKF predicts without an update".
     assert not e.id_valid
     assert not e.obs_updated

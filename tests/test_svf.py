@@ -149,4 +149,8 @@ def test_bundle_svf_and_id_use_this_filter(make_path: Any) -> None:
     )
     # (20) evaluated by the same core on the same numbers: rounding only, torques <= 300 N m.
     np.testing.assert_allclose(out["id"], id_expected, rtol=0, atol=1e-9)
-    assert np.all(out["valid"][:, 0])
+    # ID is flagged valid once the filter has settled from its start: 8 of its slowest time
+    # constants 2 / w (64 samples at 40 Hz, 1 kHz).
+    settle = math.ceil(8 * 2 / (2 * math.pi * 40.0) / DT)
+    assert settle == 64
+    assert not out["valid"][: settle - 1, 0].any() and np.all(out["valid"][settle - 1 :, 0])

@@ -264,10 +264,11 @@ PINNED: list[tuple[str, int, dict[str, Any], str]] = [
         {
             "AnkleEncoderFault": 0,
             "KneeEncoderFault": 0,
+            "SyncCounter": 3,
             "AnkleAngle": 1.7453292,
             "KneeFlexion": 1.6580628,
         },
-        "3c01762885aaa5a4",
+        "64c1ec500aaba5a4",
     ),
     (
         "JointEncoder",
@@ -275,34 +276,37 @@ PINNED: list[tuple[str, int, dict[str, Any], str]] = [
         {
             "AnkleEncoderFault": 1,
             "KneeEncoderFault": 1,
+            "SyncCounter": 3,
             "AnkleAngle": 1.5707964,
             "KneeFlexion": -0.0123456,
         },
-        "3e3a9ed777803425",
+        "0efa3cafef803425",
     ),
     (
         "Insole",
         11,
         {
             "InsoleFault": 0,
+            "SyncCounter": 3,
             "ToeNormalForce": -905.5,
             "HeelNormalForce": 1467.25,
-            "ToeShearForce": 111.75,
+            "ToeShearForce": 111.5,
             "HeelShearForce": -177.0,
         },
-        "ac0b2aa641ff86a7",
+        "256b544c83fe86a7",
     ),
     (
         "Insole",
         6,
         {
             "InsoleFault": 1,
+            "SyncCounter": 3,
             "ToeNormalForce": 24.5,
             "HeelNormalForce": 79.5,
-            "ToeShearForce": -2.75,
+            "ToeShearForce": -2.5,
             "HeelShearForce": -9.5,
         },
-        "4016b2d48bd45ffb",
+        "c37664a917d95ffb",
     ),
     (
         "EstimatorStatus",
@@ -439,6 +443,7 @@ def test_sample_frames_equal_cantools_frames_of_the_same_signals() -> None:
             {
                 "AnkleEncoderFault": int(not valid[0]),
                 "KneeEncoderFault": int(not valid[1]),
+                "SyncCounter": counter,
                 "AnkleAngle": row[0],
                 "KneeFlexion": row[1],
             },
@@ -448,6 +453,7 @@ def test_sample_frames_equal_cantools_frames_of_the_same_signals() -> None:
             "Insole",
             {
                 "InsoleFault": int(not valid[2]),
+                "SyncCounter": counter,
                 "ToeNormalForce": row[2],
                 "HeelNormalForce": row[3],
                 "ToeShearForce": row[4],
@@ -456,6 +462,10 @@ def test_sample_frames_equal_cantools_frames_of_the_same_signals() -> None:
             counter,
         )
         assert frames == [(enc.frame_id, expected_enc), (ins.frame_id, expected_ins)]
+        # The SYNC a sample was taken on is echoed in both frames (15: none seen yet).
+        sync = int(rng.integers(16))
+        for can_id, data in wire.sample_frames(np.asarray(row), counter, valid, True, sync):
+            assert DB.decode_message(can_id, data)["SyncCounter"] == sync
 
 
 def test_sample_frames_clamp_or_reject() -> None:
@@ -551,7 +561,13 @@ def test_unknown_frames_and_lengths() -> None:
 def _encoder(counter: int) -> bytes:
     return cantools_frame(
         "JointEncoder",
-        {"AnkleEncoderFault": 0, "KneeEncoderFault": 0, "AnkleAngle": 1.6, "KneeFlexion": 0.7},
+        {
+            "AnkleEncoderFault": 0,
+            "KneeEncoderFault": 0,
+            "SyncCounter": counter,
+            "AnkleAngle": 1.6,
+            "KneeFlexion": 0.7,
+        },
         counter,
     )
 
@@ -643,19 +659,25 @@ def test_quantization_is_far_below_the_sensor_noise(sts_sensors: dict[str, Any])
     ins = DB.get_message_by_name("Insole")
     cmd = DB.get_message_by_name("KneeTorqueCommand")
     angle_lsb = max(lsb(enc.get_signal_by_name(n)) for n in ("AnkleAngle", "KneeFlexion"))
-    force_lsb = max(lsb(s) for s in payload(ins) if s.unit == "N")
+    force_lsbs = [lsb(s) for s in payload(ins) if s.unit == "N"]
+    force_lsb = max(force_lsbs)
     torque_lsb = max(lsb(s) for s in payload(cmd) if s.unit == "Nm")
     # Uniform rounding error: standard deviation LSB / sqrt(12).
     assert angle_lsb / math.sqrt(12) < 2e-5 / 100  # encoder noise of `noise`: 2e-5 rad
-    assert force_lsb <= 0.25 and force_lsb / math.sqrt(12) < 1.0 / 10  # force noise: 1 N
+    # Force noise 1 N. Protocol 2 gave the toe shear's lowest bit to the SYNC echo (0.25 ->
+    # 0.5 N): its rounding adds 1.0 % to that channel's noise (sqrt(1 + 0.144^2)), the other
+    # forces' 0.26 %.
+    assert force_lsb <= 0.5 and all(math.hypot(1.0, x / math.sqrt(12)) < 1.011 for x in force_lsbs)
     assert torque_lsb / 2 <= 0.25 / 50  # wire-vs-offline bound: 0.25 N m RMS
     x = sts_sensors["noise"].samples
     err = over_the_wire(x) - x
     assert np.all(np.abs(err[:, :2]) <= angle_lsb / 2 + 1e-12)
-    assert np.all(np.abs(err[:, 2:]) <= force_lsb / 2 + 1e-9)
+    for col, x in enumerate(force_lsbs, start=2):
+        assert np.all(np.abs(err[:, col]) <= x / 2 + 1e-9)
     # The measured rounding error is what a uniform error predicts (within 10 %).
     assert np.std(err[:, 0]) == pytest.approx(angle_lsb / math.sqrt(12), rel=0.1)
-    assert np.std(err[:, 2]) == pytest.approx(force_lsb / math.sqrt(12), rel=0.1)
+    for col, x in enumerate(force_lsbs, start=2):
+        assert np.std(err[:, col]) == pytest.approx(x / math.sqrt(12), rel=0.1)
 
 
 @pytest.mark.parametrize("name", SCENARIOS)
@@ -748,14 +770,14 @@ def _edited_dbc(tmp_path: Path, *edits: tuple[str, str]) -> Path:
 
 
 def test_a_new_frame_and_signal_are_one_dbc_edit(tmp_path: Path) -> None:
-    """A counter echo in bits 14-15 of the encoder frame and a new frame: the code follows."""
+    """A new signal in bits 40-43 of the drive frame and a new frame: the code follows."""
     gen = _tool("gen_wire")
     dbc = _edited_dbc(
         tmp_path,
         (
-            ' SG_ KneeEncoderFault : 13|1@1+ (1,0) [0|1] "" ESTIMATOR\n',
-            ' SG_ KneeEncoderFault : 13|1@1+ (1,0) [0|1] "" ESTIMATOR\n'
-            ' SG_ SyncEcho : 14|2@1+ (1,0) [0|3] "" ESTIMATOR\n',
+            ' SG_ LastCommandCounter : 32|4@1+ (1,0) [0|15] "" ESTIMATOR\n',
+            ' SG_ LastCommandCounter : 32|4@1+ (1,0) [0|15] "" ESTIMATOR\n'
+            ' SG_ SyncEcho : 40|2@1+ (1,0) [0|3] "" ESTIMATOR\n',
         ),
         (
             "BO_ 512 EstimatorStatus: 8 ESTIMATOR",
@@ -776,7 +798,7 @@ def test_a_new_frame_and_signal_are_one_dbc_edit(tmp_path: Path) -> None:
 @pytest.mark.parametrize(
     ("old", "new", "match"),
     [
-        ("AnkleAngle : 16|24@1+", "AnkleAngle : 13|24@1+", "overlapping"),
+        ("AnkleAngle : 18|23@1+", "AnkleAngle : 13|23@1+", "overlapping"),
         ("[0.75|2.4]", "[0.75000001|2.4]", "not on the raw grid"),
         ('VAL_ 32 Mode 3 "ZERO_TORQUE"', 'VAL_ 32 Mode 3 "ZERO"', "exactly one VAL_TABLE_"),
         (
