@@ -3,43 +3,16 @@
 use numpy::ndarray::{Array1, Array2, Array3};
 use numpy::{AllowTypeChange, PyArray1, PyArray2, PyArray3, PyArrayLikeDyn, PyUntypedArrayMethods};
 use orthosis_estimator::grf::InsoleForces;
-use orthosis_estimator::observer::ObserverConfig;
-use orthosis_estimator::{Estimates, Estimator, EstimatorConfig, InputValidity, Sample};
+use orthosis_estimator::{
+    Estimates, Estimator, EstimatorConfig, InputValidity, ParamError, Sample,
+};
 use pyo3::prelude::*;
-use pyo3::types::{PyDict, PyDictMethods};
+use pyo3::types::{PyDict, PyDictMethods, PyTuple};
 
-use crate::error::{param_error, shape_error};
-use crate::model::{seat_kind, seat_name};
-use crate::params::{PyBodyParams, PyFootParams};
+use crate::error::{py_err, ShapeError};
+use crate::settings::{self, Config};
 
 /// Configuration of the estimator bundle (ID, GRF, OBS).
-///
-/// Parameters
-/// ----------
-/// body : BodyParams, optional
-///     The estimators' own model (default Table 1 "Ref."); its phi1_0, phi2_0 build the seat.
-/// foot : FootParams, optional
-///     Foot and insole geometry (default DESIGN.md section 6).
-/// seat : {"balanced", "literal", "none"}
-///     Form of eq. (19).
-/// seat_clearance : float
-///     h_SO - z3,0 (m).
-/// cutoff_hz : float
-///     SVF cut-off (Hz), default 40.
-/// dt : float
-///     Fixed step (s), default 0.001.
-/// process_noise : array_like, shape (6,), optional
-///     EKF continuous process-noise density Q (diagonal), default (1, 1, 1, 1, 1e13, 1e13).
-/// measurement_noise : array_like, shape (2,), optional
-///     EKF continuous measurement-noise density S (diagonal, rad^2 s), default (1e2, 1e2).
-/// grf_shear : bool
-///     GRF uses the shear readings (default True).
-/// grf_inertia : bool
-///     GRF keeps the phi1'' term of eq. (27) with the SVF acceleration (default False).
-/// seat_calibration : bool
-///     Build the seat from the seated pose measured at start-up (default False).
-/// calibration_samples : int
-///     Samples averaged for the seat calibration (default 50).
 #[pyclass(
     name = "EstimatorConfig",
     module = "orthosis._core",
@@ -49,176 +22,31 @@ use crate::params::{PyBodyParams, PyFootParams};
 #[derive(Clone)]
 pub struct PyEstimatorConfig(pub EstimatorConfig);
 
-fn fixed<const N: usize>(
-    py: Python<'_>,
-    name: &str,
-    a: Option<PyArrayLikeDyn<'_, f64, AllowTypeChange>>,
-    default: [f64; N],
-) -> PyResult<[f64; N]> {
-    let Some(a) = a else {
-        return Ok(default);
-    };
-    if a.shape() != [N] {
-        return Err(shape_error(
-            py,
-            format!("`{name}` must have shape ({N},), got {:?}", a.shape()),
-        ));
+impl Config for PyEstimatorConfig {
+    type Core = EstimatorConfig;
+    fn base() -> EstimatorConfig {
+        EstimatorConfig::default()
     }
-    let mut out = [0.0; N];
-    for (o, v) in out.iter_mut().zip(a.as_array().iter()) {
-        *o = *v;
+    fn core(&self) -> &EstimatorConfig {
+        &self.0
     }
-    Ok(out)
+    /// The estimator's constructor, which also runs the observer's Riccati iteration.
+    fn check(core: &EstimatorConfig) -> Result<(), ParamError> {
+        Estimator::new(*core).map(|_| ())
+    }
 }
 
 #[pymethods]
 impl PyEstimatorConfig {
     #[new]
-    #[pyo3(signature = (body=None, foot=None, seat="balanced", seat_clearance=0.08, cutoff_hz=40.0, dt=0.001, process_noise=None, measurement_noise=None, grf_shear=true, grf_inertia=false, seat_calibration=false, calibration_samples=50))]
-    #[allow(clippy::too_many_arguments)]
-    fn new(
-        py: Python<'_>,
-        body: Option<&PyBodyParams>,
-        foot: Option<&PyFootParams>,
-        seat: &str,
-        seat_clearance: f64,
-        cutoff_hz: f64,
-        dt: f64,
-        process_noise: Option<PyArrayLikeDyn<'_, f64, AllowTypeChange>>,
-        measurement_noise: Option<PyArrayLikeDyn<'_, f64, AllowTypeChange>>,
-        grf_shear: bool,
-        grf_inertia: bool,
-        seat_calibration: bool,
-        calibration_samples: i64,
-    ) -> PyResult<Self> {
-        let d = EstimatorConfig::default();
-        let cfg = EstimatorConfig {
-            body: body.map_or(d.body, |b| b.0),
-            foot: foot.map_or(d.foot, |f| f.0),
-            seat: seat_kind(py, seat)?,
-            seat_clearance_m: seat_clearance,
-            cutoff_hz,
-            dt,
-            observer: ObserverConfig {
-                process_noise: fixed(
-                    py,
-                    "process_noise",
-                    process_noise,
-                    ObserverConfig::PAPER_PROCESS_NOISE,
-                )?,
-                measurement_noise: fixed(
-                    py,
-                    "measurement_noise",
-                    measurement_noise,
-                    ObserverConfig::PAPER_MEASUREMENT_NOISE,
-                )?,
-            },
-            grf_shear,
-            grf_inertia,
-            seat_calibration,
-            calibration_samples: u32::try_from(calibration_samples).map_err(|_| {
-                crate::error::error(
-                    py,
-                    "ParameterError",
-                    format!("parameter `calibration_samples` must be between 0 and {}, got {calibration_samples}", u32::MAX),
-                )
-            })?,
-        };
-        // Validate everything now (the estimator's constructor is the one validator).
-        Estimator::new(cfg).map_err(|e| param_error(py, e))?;
-        Ok(Self(cfg))
-    }
-
-    /// The estimators' body parameters.
-    #[getter]
-    fn body(&self) -> PyBodyParams {
-        PyBodyParams(self.0.body)
-    }
-    /// Foot and insole geometry.
-    #[getter]
-    fn foot(&self) -> PyFootParams {
-        PyFootParams(self.0.foot)
-    }
-    /// Seat form of eq. (19).
-    #[getter]
-    fn seat(&self) -> &'static str {
-        seat_name(self.0.seat)
-    }
-    /// h_SO - z3,0 (m).
-    #[getter]
-    fn seat_clearance(&self) -> f64 {
-        self.0.seat_clearance_m
-    }
-    /// SVF cut-off (Hz).
-    #[getter]
-    fn cutoff_hz(&self) -> f64 {
-        self.0.cutoff_hz
-    }
-    /// Fixed step (s).
-    #[getter]
-    fn dt(&self) -> f64 {
-        self.0.dt
-    }
-    /// EKF process-noise density Q, diagonal (6,).
-    #[getter]
-    fn process_noise<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
-        PyArray1::from_slice(py, &self.0.observer.process_noise)
-    }
-    /// EKF measurement-noise density S, diagonal (2,) (rad^2 s).
-    #[getter]
-    fn measurement_noise<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
-        PyArray1::from_slice(py, &self.0.observer.measurement_noise)
-    }
-    /// GRF uses the shear readings.
-    #[getter]
-    fn grf_shear(&self) -> bool {
-        self.0.grf_shear
-    }
-    /// GRF keeps the phi1'' term of eq. (27).
-    #[getter]
-    fn grf_inertia(&self) -> bool {
-        self.0.grf_inertia
-    }
-    /// Seat built from the seated pose measured at start-up.
-    #[getter]
-    fn seat_calibration(&self) -> bool {
-        self.0.seat_calibration
-    }
-    /// Samples averaged by the seat calibration.
-    #[getter]
-    fn calibration_samples(&self) -> u32 {
-        self.0.calibration_samples
+    #[pyo3(signature = (*args, **kwargs))]
+    fn new(args: &Bound<'_, PyTuple>, kwargs: Option<&Bound<'_, PyDict>>) -> PyResult<Self> {
+        settings::build::<Self>(Self::base(), args, kwargs, settings::unexpected::<Self>).map(Self)
     }
 
     /// Every setting as plain Python values (for sidecars and JSON).
     fn to_dict<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
-        let d = PyDict::new(py);
-        d.set_item(
-            "body",
-            PyBodyParams(self.0.body)
-                .into_pyobject(py)?
-                .call_method0("to_dict")?,
-        )?;
-        d.set_item(
-            "foot",
-            PyFootParams(self.0.foot)
-                .into_pyobject(py)?
-                .call_method0("to_dict")?,
-        )?;
-        d.set_item("seat", seat_name(self.0.seat))?;
-        d.set_item("seat_clearance", self.0.seat_clearance_m)?;
-        d.set_item("cutoff_hz", self.0.cutoff_hz)?;
-        d.set_item("dt", self.0.dt)?;
-        d.set_item("process_noise", self.0.observer.process_noise.to_vec())?;
-        d.set_item(
-            "measurement_noise",
-            self.0.observer.measurement_noise.to_vec(),
-        )?;
-        d.set_item("grf_shear", self.0.grf_shear)?;
-        d.set_item("grf_inertia", self.0.grf_inertia)?;
-        d.set_item("seat_calibration", self.0.seat_calibration)?;
-        d.set_item("calibration_samples", self.0.calibration_samples)?;
-        Ok(d)
+        settings::dict(py, self.0)
     }
 }
 
@@ -324,9 +152,9 @@ pub fn sample(time_us: u64, row: [f64; 6], valid: [bool; 3]) -> Sample {
 impl PyEstimator {
     #[new]
     #[pyo3(signature = (config=None))]
-    fn new(py: Python<'_>, config: Option<&PyEstimatorConfig>) -> PyResult<Self> {
+    fn new(config: Option<&PyEstimatorConfig>) -> PyResult<Self> {
         let cfg = config.map_or_else(EstimatorConfig::default, |c| c.0);
-        let inner = Estimator::new(cfg).map_err(|e| param_error(py, e))?;
+        let inner = Estimator::new(cfg).map_err(py_err)?;
         Ok(Self {
             inner: Box::new(inner),
             cfg,
@@ -390,28 +218,27 @@ impl PyEstimator {
     ) -> PyResult<Bound<'py, PyDict>> {
         let shape = samples.shape().to_vec();
         if shape.len() != 2 || shape[1] != 6 {
-            return Err(shape_error(
-                py,
-                format!("`samples` must have shape (N, 6), got {shape:?}"),
-            ));
+            return Err(ShapeError::new_err(format!(
+                "`samples` must have shape (N, 6), got {shape:?}"
+            )));
         }
         let n = shape[0];
         let x = samples
             .as_array()
             .into_dimensionality::<numpy::ndarray::Ix2>()
-            .map_err(|e| shape_error(py, e.to_string()))?;
+            .map_err(|e| ShapeError::new_err(e.to_string()))?;
         let v = match &valid {
             Some(v) => {
                 if v.shape() != [n, 3] {
-                    return Err(shape_error(
-                        py,
-                        format!("`valid` must have shape ({n}, 3), got {:?}", v.shape()),
-                    ));
+                    return Err(ShapeError::new_err(format!(
+                        "`valid` must have shape ({n}, 3), got {:?}",
+                        v.shape()
+                    )));
                 }
                 Some(
                     v.as_array()
                         .into_dimensionality::<numpy::ndarray::Ix2>()
-                        .map_err(|e| shape_error(py, e.to_string()))?,
+                        .map_err(|e| ShapeError::new_err(e.to_string()))?,
                 )
             }
             None => None,

@@ -43,7 +43,6 @@ impl PyGrf {
     #[allow(clippy::too_many_arguments)]
     fn torques(
         &self,
-        py: Python<'_>,
         toe_normal: f64,
         heel_normal: f64,
         toe_shear: f64,
@@ -52,15 +51,15 @@ impl PyGrf {
         ankle_acceleration: f64,
     ) -> PyResult<(f64, f64)> {
         let f = InsoleForces {
-            toe_normal_n: finite(py, "toe_normal", toe_normal)?,
-            heel_normal_n: finite(py, "heel_normal", heel_normal)?,
-            toe_shear_n: finite(py, "toe_shear", toe_shear)?,
-            heel_shear_n: finite(py, "heel_shear", heel_shear)?,
+            toe_normal_n: finite("toe_normal", toe_normal)?,
+            heel_normal_n: finite("heel_normal", heel_normal)?,
+            toe_shear_n: finite("toe_shear", toe_shear)?,
+            heel_shear_n: finite("heel_shear", heel_shear)?,
         };
         let u = self.0.torques(
             &f,
-            finite(py, "ankle_angle", ankle_angle)?,
-            finite(py, "ankle_acceleration", ankle_acceleration)?,
+            finite("ankle_angle", ankle_angle)?,
+            finite("ankle_acceleration", ankle_acceleration)?,
         );
         Ok((u.x, u.y))
     }

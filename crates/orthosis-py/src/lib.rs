@@ -10,11 +10,13 @@ mod grf;
 mod model;
 mod node;
 mod params;
+mod settings;
 mod svf;
 mod wire;
 
 #[pymodule]
 fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    error::check(m.py())?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     m.add_class::<params::PyBodyParams>()?;
     m.add_class::<params::PyFootParams>()?;
@@ -28,5 +30,13 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<node::PyCycleResult>()?;
     m.add_class::<node::PyNodeCore>()?;
     wire::register(m)?;
+    let py = m.py();
+    settings::install::<params::PyBodyParams>(py, &py.get_type::<params::PyBodyParams>())?;
+    settings::install::<params::PyFootParams>(py, &py.get_type::<params::PyFootParams>())?;
+    settings::install::<estimator::PyEstimatorConfig>(
+        py,
+        &py.get_type::<estimator::PyEstimatorConfig>(),
+    )?;
+    settings::install::<node::PyNodeConfig>(py, &py.get_type::<node::PyNodeConfig>())?;
     Ok(())
 }

@@ -1,36 +1,14 @@
 //! `Model`: the leg model of the core, numpy in and out.
 
 use numpy::{AllowTypeChange, PyArray1, PyArray2, PyArrayLikeDyn};
-use orthosis_estimator::{Matrix2, Model, SeatKind, Vector2};
+use orthosis_estimator::{Labelled, Matrix2, Model, SeatKind, Vector2};
 use pyo3::prelude::*;
 
 use crate::convert::vec2;
-use crate::error::{config_error, param_error};
+use crate::error::py_err;
 use crate::params::PyBodyParams;
 
 type Arr<'py> = PyArrayLikeDyn<'py, f64, AllowTypeChange>;
-
-/// Parses a seat name.
-pub fn seat_kind(py: Python<'_>, name: &str) -> PyResult<SeatKind> {
-    match name {
-        "balanced" => Ok(SeatKind::Balanced),
-        "literal" => Ok(SeatKind::Literal),
-        "none" => Ok(SeatKind::None),
-        other => Err(config_error(
-            py,
-            format!("unknown seat `{other}`: use \"balanced\", \"literal\" or \"none\""),
-        )),
-    }
-}
-
-/// The name of a seat kind.
-pub fn seat_name(k: SeatKind) -> &'static str {
-    match k {
-        SeatKind::Balanced => "balanced",
-        SeatKind::Literal => "literal",
-        SeatKind::None => "none",
-    }
-}
 
 pub fn v2<'py>(py: Python<'py>, v: Vector2) -> Bound<'py, PyArray1<f64>> {
     PyArray1::from_slice(py, &[v.x, v.y])
@@ -58,11 +36,11 @@ pub struct PyModel(pub Model);
 impl PyModel {
     #[new]
     #[pyo3(signature = (body, seat="balanced", seat_clearance=0.08))]
-    fn new(py: Python<'_>, body: &PyBodyParams, seat: &str, seat_clearance: f64) -> PyResult<Self> {
-        let kind = seat_kind(py, seat)?;
+    fn new(body: &PyBodyParams, seat: &str, seat_clearance: f64) -> PyResult<Self> {
+        let kind = SeatKind::parse(seat).map_err(py_err)?;
         Model::new(body.0, kind, seat_clearance)
             .map(Self)
-            .map_err(|e| param_error(py, e))
+            .map_err(py_err)
     }
 
     /// The body parameters.
@@ -74,7 +52,7 @@ impl PyModel {
     /// Seat form: "balanced", "literal" or "none".
     #[getter]
     fn seat(&self) -> &'static str {
-        seat_name(self.0.seat().kind())
+        self.0.seat().kind().label()
     }
 
     /// `(c_v, c_h, h_SO)` (N/m^2, N/m^2, m), eqs. (18)-(19).
@@ -85,7 +63,7 @@ impl PyModel {
 
     /// Kinematics (1): rows shank CoM, thigh CoM, hip; columns x, z (m). Shape (3, 2).
     fn positions<'py>(&self, py: Python<'py>, q: Arr<'py>) -> PyResult<Bound<'py, PyArray2<f64>>> {
-        let q = vec2(py, "q", q)?;
+        let q = vec2("q", q)?;
         let p = self.0.positions(&q);
         let a = numpy::ndarray::arr2(&[[p[0].x, p[0].y], [p[1].x, p[1].y], [p[2].x, p[2].y]]);
         Ok(PyArray2::from_owned_array(py, a))
@@ -97,7 +75,7 @@ impl PyModel {
         py: Python<'py>,
         q: Arr<'py>,
     ) -> PyResult<Bound<'py, PyArray2<f64>>> {
-        Ok(m2(py, self.0.mass_matrix(&vec2(py, "q", q)?)))
+        Ok(m2(py, self.0.mass_matrix(&vec2("q", q)?)))
     }
 
     /// `K(q, qd)` (N m), eq. (13): Coriolis, gravity and damping. Shape (2,).
@@ -107,10 +85,7 @@ impl PyModel {
         q: Arr<'py>,
         qd: Arr<'py>,
     ) -> PyResult<Bound<'py, PyArray1<f64>>> {
-        Ok(v2(
-            py,
-            self.0.bias(&vec2(py, "q", q)?, &vec2(py, "qd", qd)?),
-        ))
+        Ok(v2(py, self.0.bias(&vec2("q", q)?, &vec2("qd", qd)?)))
     }
 
     /// `F_u` (eq. 12). Shape (2, 2).
@@ -124,7 +99,7 @@ impl PyModel {
         py: Python<'py>,
         q: Arr<'py>,
     ) -> PyResult<Bound<'py, PyArray2<f64>>> {
-        Ok(m2(py, self.0.seat_matrix(&vec2(py, "q", q)?)))
+        Ok(m2(py, self.0.seat_matrix(&vec2("q", q)?)))
     }
 
     /// `[F_v, F_h]` (N), eqs. (16)-(17).
@@ -133,7 +108,7 @@ impl PyModel {
         py: Python<'py>,
         q: Arr<'py>,
     ) -> PyResult<Bound<'py, PyArray1<f64>>> {
-        Ok(v2(py, self.0.seat_forces(&vec2(py, "q", q)?)))
+        Ok(v2(py, self.0.seat_forces(&vec2("q", q)?)))
     }
 
     /// Forward dynamics `qdd` (rad/s^2) of `M qdd + K = F_u u + F_f f_seat`.
@@ -144,7 +119,7 @@ impl PyModel {
         qd: Arr<'py>,
         u: Arr<'py>,
     ) -> PyResult<Bound<'py, PyArray1<f64>>> {
-        let (q, qd, u) = (vec2(py, "q", q)?, vec2(py, "qd", qd)?, vec2(py, "u", u)?);
+        let (q, qd, u) = (vec2("q", q)?, vec2("qd", qd)?, vec2("u", u)?);
         Ok(v2(py, self.0.forward(&q, &qd, &u)))
     }
 
@@ -156,11 +131,7 @@ impl PyModel {
         qd: Arr<'py>,
         qdd: Arr<'py>,
     ) -> PyResult<Bound<'py, PyArray1<f64>>> {
-        let (q, qd, qdd) = (
-            vec2(py, "q", q)?,
-            vec2(py, "qd", qd)?,
-            vec2(py, "qdd", qdd)?,
-        );
+        let (q, qd, qdd) = (vec2("q", q)?, vec2("qd", qd)?, vec2("qdd", qdd)?);
         Ok(v2(py, self.0.inverse(&q, &qd, &qdd)))
     }
 
@@ -172,20 +143,16 @@ impl PyModel {
         qd: Arr<'py>,
         qdd: Arr<'py>,
     ) -> PyResult<Bound<'py, PyArray1<f64>>> {
-        let (q, qd, qdd) = (
-            vec2(py, "q", q)?,
-            vec2(py, "qd", qd)?,
-            vec2(py, "qdd", qdd)?,
-        );
+        let (q, qd, qdd) = (vec2("q", q)?, vec2("qd", qd)?, vec2("qdd", qdd)?);
         Ok(v2(py, self.0.ankle_reaction(&q, &qd, &qdd)))
     }
 
     /// Kinetic plus potential energy (J), eqs. (3)-(4), potential zero at the ankle.
-    fn energy(&self, py: Python<'_>, q: Arr<'_>, qd: Arr<'_>) -> PyResult<f64> {
-        Ok(self.0.energy(&vec2(py, "q", q)?, &vec2(py, "qd", qd)?))
+    fn energy(&self, q: Arr<'_>, qd: Arr<'_>) -> PyResult<f64> {
+        Ok(self.0.energy(&vec2("q", q)?, &vec2("qd", qd)?))
     }
 
     fn __repr__(&self) -> String {
-        format!("Model(seat={:?})", seat_name(self.0.seat().kind()))
+        format!("Model(seat={:?})", self.0.seat().kind().label())
     }
 }

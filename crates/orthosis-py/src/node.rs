@@ -1,49 +1,18 @@
 //! `NodeConfig`, `CycleResult` and `NodeCore`: the per-cycle core call of the estimator node.
 
-use orthosis_estimator::node::{AssistSource, CycleOutput, Node, NodeConfig, RxFrame, Verdict};
-use orthosis_estimator::supervisor::{ShapingConfig, SupervisorConfig};
+use orthosis_estimator::node::{CycleOutput, Node, NodeConfig, RxFrame, Verdict};
+use orthosis_estimator::{Labelled, ParamError};
 use pyo3::prelude::*;
-use pyo3::types::{PyBytes, PyDict, PyDictMethods};
+use pyo3::types::{PyBytes, PyDict, PyDictMethods, PyTuple};
 
-use crate::error::{config_error, error, param_error};
-use crate::estimator::{PyEstimates, PyEstimatorConfig};
+use crate::error::{py_err, FrameError, ParameterError};
+use crate::estimator::PyEstimates;
+use crate::settings::{self, Config};
 
-/// Configuration of the node core: estimators, assist law, supervisor thresholds, limits.
+/// Configuration of the node core: estimators, assist law, command limits, supervisor thresholds.
 ///
-/// Parameters
-/// ----------
-/// estimator : EstimatorConfig, optional
-///     The estimators' own model and settings.
-/// assist_ratio : float
-///     a = motor / wearer torque (default 0.5); the command is a / (1 + a) * T^.
-/// source : {"OBS", "GRF", "ID"}
-///     Estimate the command follows (default "OBS").
-/// hard_limit_nm : float
-///     Hard magnitude limit of the command (N m, default 120); the bus can only lower it.
-/// rate_limit_nm_per_s : float
-///     Rate limit of the command (N m/s, default 2000).
-/// cycle_budget_us : float
-///     Overrun budget of one core call as measured by the caller (us, default 500).
-/// require_drive_feedback : bool
-///     Drive feedback frames are a required input (default True).
-/// degrade_after, safe_stop_after, recover_after : int
-///     Ladder thresholds in cycles (defaults 4, 10, 20).
-/// safe_stop_ramp_rising_s, safe_stop_ramp_static_s : float
-///     Safe-stop ramp times (s, defaults 0.3, 0.05): the rising one while the wearer is
-///     supported (|command| >= 10 N m: mid-rise), the static one otherwise (seated, standing)
-///     and for an e-stop; never faster than the rate limit.
-/// degraded_ramp_s : float
-///     Assist gain ramp in DEGRADED and on ramp-in (s, default 0.1).
-/// startup_cycles : int
-///     Cycles after start before assisting (default 250).
-/// self_check_cycles : int
-///     Healthy cycles the self-check needs after a re-enable (default 50).
-/// innovation_gate_rad : float
-///     Divergence gate on the EKF innovation (rad, default 0.01).
-/// max_disturbance_nm, max_disturbance_rate_nm_s : float
-///     Divergence gates on z^ and its rate (defaults 150 N m, 5000 N m/s).
-/// max_joint_speed_rad_s : float
-///     Angle-change plausibility (rad/s, default 15).
+/// The thresholds' meaning and the reactions they give: `crates/estimator/src/supervisor/` and
+/// docs/safety.md.
 #[pyclass(
     name = "NodeConfig",
     module = "orthosis._core",
@@ -53,221 +22,31 @@ use crate::estimator::{PyEstimates, PyEstimatorConfig};
 #[derive(Clone)]
 pub struct PyNodeConfig(pub NodeConfig);
 
+impl Config for PyNodeConfig {
+    type Core = NodeConfig;
+    fn base() -> NodeConfig {
+        NodeConfig::default()
+    }
+    fn core(&self) -> &NodeConfig {
+        &self.0
+    }
+    /// The node's constructor: every check of the core, the estimators' included.
+    fn check(core: &NodeConfig) -> Result<(), ParamError> {
+        Node::new(*core).map(|_| ())
+    }
+}
+
 #[pymethods]
 impl PyNodeConfig {
     #[new]
-    #[pyo3(signature = (estimator=None, assist_ratio=0.5, source="OBS", hard_limit_nm=120.0, rate_limit_nm_per_s=2000.0, cycle_budget_us=500.0, require_drive_feedback=true, degrade_after=4, safe_stop_after=10, recover_after=20, safe_stop_ramp_rising_s=0.3, safe_stop_ramp_static_s=0.05, degraded_ramp_s=0.1, startup_cycles=250, self_check_cycles=50, innovation_gate_rad=0.01, max_disturbance_nm=150.0, max_disturbance_rate_nm_s=5000.0, max_joint_speed_rad_s=15.0))]
-    #[allow(clippy::too_many_arguments)]
-    fn new(
-        py: Python<'_>,
-        estimator: Option<&PyEstimatorConfig>,
-        assist_ratio: f64,
-        source: &str,
-        hard_limit_nm: f64,
-        rate_limit_nm_per_s: f64,
-        cycle_budget_us: f64,
-        require_drive_feedback: bool,
-        degrade_after: i64,
-        safe_stop_after: i64,
-        recover_after: i64,
-        safe_stop_ramp_rising_s: f64,
-        safe_stop_ramp_static_s: f64,
-        degraded_ramp_s: f64,
-        startup_cycles: i64,
-        self_check_cycles: i64,
-        innovation_gate_rad: f64,
-        max_disturbance_nm: f64,
-        max_disturbance_rate_nm_s: f64,
-        max_joint_speed_rad_s: f64,
-    ) -> PyResult<Self> {
-        let source = match source {
-            "OBS" => AssistSource::Obs,
-            "GRF" => AssistSource::Grf,
-            "ID" => AssistSource::Id,
-            other => {
-                return Err(config_error(
-                    py,
-                    format!("unknown assist source `{other}`: use \"OBS\", \"GRF\" or \"ID\""),
-                ))
-            }
-        };
-        if !(assist_ratio.is_finite() && assist_ratio >= 0.0) {
-            return Err(error(
-                py,
-                "ParameterError",
-                format!("parameter `assist_ratio` must be finite and >= 0, got {assist_ratio}"),
-            ));
-        }
-        for (name, x) in [
-            ("hard_limit_nm", hard_limit_nm),
-            ("rate_limit_nm_per_s", rate_limit_nm_per_s),
-            ("cycle_budget_us", cycle_budget_us),
-        ] {
-            if !(x.is_finite() && x > 0.0) {
-                return Err(error(
-                    py,
-                    "ParameterError",
-                    format!("parameter `{name}` must be positive and finite, got {x}"),
-                ));
-            }
-        }
-        if hard_limit_nm > 300.0 {
-            return Err(error(
-                py,
-                "ParameterError",
-                format!("parameter `hard_limit_nm` must be <= 300 (the command frame's range), got {hard_limit_nm}"),
-            ));
-        }
-        let count = |name: &str, x: i64, max: i64| -> PyResult<i64> {
-            if (0..=max).contains(&x) {
-                Ok(x)
-            } else {
-                Err(error(
-                    py,
-                    "ParameterError",
-                    format!("parameter `{name}` must be a count of cycles in 0..={max}, got {x}"),
-                ))
-            }
-        };
-        let u16_max = i64::from(u16::MAX);
-        let degrade_after = count("degrade_after", degrade_after, u16_max)? as u16;
-        let safe_stop_after = count("safe_stop_after", safe_stop_after, u16_max)? as u16;
-        let recover_after = count("recover_after", recover_after, u16_max)? as u16;
-        let self_check_cycles = count("self_check_cycles", self_check_cycles, u16_max)? as u16;
-        let startup_cycles = count("startup_cycles", startup_cycles, i64::from(u32::MAX))? as u32;
-        if degrade_after == 0
-            || safe_stop_after <= degrade_after
-            || recover_after == 0
-            || self_check_cycles == 0
-        {
-            return Err(error(
-                py,
-                "ParameterError",
-                "ladder thresholds need 0 < degrade_after < safe_stop_after, recover_after > 0, self_check_cycles > 0",
-            ));
-        }
-        for (name, x) in [
-            ("safe_stop_ramp_rising_s", safe_stop_ramp_rising_s),
-            ("safe_stop_ramp_static_s", safe_stop_ramp_static_s),
-            ("degraded_ramp_s", degraded_ramp_s),
-            ("innovation_gate_rad", innovation_gate_rad),
-            ("max_disturbance_nm", max_disturbance_nm),
-            ("max_disturbance_rate_nm_s", max_disturbance_rate_nm_s),
-            ("max_joint_speed_rad_s", max_joint_speed_rad_s),
-        ] {
-            if !(x.is_finite() && x > 0.0) {
-                return Err(error(
-                    py,
-                    "ParameterError",
-                    format!("parameter `{name}` must be positive and finite, got {x}"),
-                ));
-            }
-        }
-        let sup = SupervisorConfig {
-            degrade_after,
-            safe_stop_after,
-            recover_after,
-            degraded_ramp_s,
-            safe_stop_ramp_rising_s,
-            safe_stop_ramp_static_s,
-            startup_cycles,
-            self_check_cycles,
-            innovation_gate_rad,
-            max_disturbance_nm,
-            max_disturbance_rate_nm_s,
-            max_joint_speed_rad_s,
-            cycle_budget_us,
-            require_drive_feedback,
-            ..SupervisorConfig::default()
-        };
-        let cfg = NodeConfig {
-            estimator: estimator.map_or_else(Default::default, |e| e.0),
-            assist_ratio,
-            source,
-            supervisor: sup,
-            shaping: ShapingConfig {
-                hard_limit_nm,
-                rate_limit_nm_s: rate_limit_nm_per_s,
-                ..ShapingConfig::default()
-            },
-        };
-        Node::new(cfg).map_err(|e| param_error(py, e))?;
-        Ok(Self(cfg))
-    }
-
-    /// The estimators' configuration.
-    #[getter]
-    fn estimator(&self) -> PyEstimatorConfig {
-        PyEstimatorConfig(self.0.estimator)
-    }
-    /// a = motor / wearer torque.
-    #[getter]
-    fn assist_ratio(&self) -> f64 {
-        self.0.assist_ratio
-    }
-    /// Estimate the command follows: "OBS", "GRF" or "ID".
-    #[getter]
-    fn source(&self) -> &'static str {
-        source_name(self.0.source)
-    }
-    /// Hard magnitude limit of the command (N m).
-    #[getter]
-    fn hard_limit_nm(&self) -> f64 {
-        self.0.shaping.hard_limit_nm
-    }
-    /// Rate limit of the command (N m/s).
-    #[getter]
-    fn rate_limit_nm_per_s(&self) -> f64 {
-        self.0.shaping.rate_limit_nm_s
-    }
-    /// Overrun budget of one core call (us).
-    #[getter]
-    fn cycle_budget_us(&self) -> f64 {
-        self.0.supervisor.cycle_budget_us
+    #[pyo3(signature = (*args, **kwargs))]
+    fn new(args: &Bound<'_, PyTuple>, kwargs: Option<&Bound<'_, PyDict>>) -> PyResult<Self> {
+        settings::build::<Self>(Self::base(), args, kwargs, settings::unexpected::<Self>).map(Self)
     }
 
     /// Every setting as plain Python values (for sidecars and JSON).
     fn to_dict<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
-        let d = PyDict::new(py);
-        let s = &self.0.supervisor;
-        let sh = &self.0.shaping;
-        d.set_item(
-            "estimator",
-            PyEstimatorConfig(self.0.estimator)
-                .into_pyobject(py)?
-                .call_method0("to_dict")?,
-        )?;
-        d.set_item("assist_ratio", self.0.assist_ratio)?;
-        d.set_item("source", source_name(self.0.source))?;
-        d.set_item("hard_limit_nm", sh.hard_limit_nm)?;
-        d.set_item("rate_limit_nm_per_s", sh.rate_limit_nm_s)?;
-        d.set_item("extension_band_rad", sh.extension_band_rad)?;
-        d.set_item("extension_stop_rad", sh.extension_stop_rad)?;
-        d.set_item("flexion_band_rad", sh.flexion_band_rad)?;
-        d.set_item("flexion_stop_rad", sh.flexion_stop_rad)?;
-        d.set_item("cycle_budget_us", s.cycle_budget_us)?;
-        d.set_item("require_drive_feedback", s.require_drive_feedback)?;
-        d.set_item("degrade_after", s.degrade_after)?;
-        d.set_item("safe_stop_after", s.safe_stop_after)?;
-        d.set_item("recover_after", s.recover_after)?;
-        d.set_item("degraded_ramp_s", s.degraded_ramp_s)?;
-        d.set_item("safe_stop_ramp_rising_s", s.safe_stop_ramp_rising_s)?;
-        d.set_item("safe_stop_ramp_static_s", s.safe_stop_ramp_static_s)?;
-        d.set_item("support_threshold_nm", s.support_threshold_nm)?;
-        d.set_item("startup_cycles", s.startup_cycles)?;
-        d.set_item("max_joint_speed_rad_s", s.max_joint_speed_rad_s)?;
-        d.set_item(
-            "normal_force_body_weights",
-            (s.normal_force_body_weights.0, s.normal_force_body_weights.1),
-        )?;
-        d.set_item("innovation_gate_rad", s.innovation_gate_rad)?;
-        d.set_item("innovation_cycles", s.innovation_cycles)?;
-        d.set_item("max_disturbance_nm", s.max_disturbance_nm)?;
-        d.set_item("max_disturbance_rate_nm_s", s.max_disturbance_rate_nm_s)?;
-        d.set_item("overrun_cycles", s.overrun_cycles)?;
-        d.set_item("self_check_cycles", s.self_check_cycles)?;
-        d.set_item("max_frame_age_cycles", s.max_frame_age_cycles)?;
-        Ok(d)
+        settings::dict(py, self.0)
     }
 }
 
@@ -282,14 +61,6 @@ fn repr(x: &Bound<'_, PyAny>) -> String {
         s
     } else {
         r
-    }
-}
-
-fn source_name(s: AssistSource) -> &'static str {
-    match s {
-        AssistSource::Obs => "OBS",
-        AssistSource::Grf => "GRF",
-        AssistSource::Id => "ID",
     }
 }
 
@@ -466,14 +237,14 @@ impl PyNodeCore {
     #[classattr]
     #[allow(non_snake_case)]
     fn VERDICTS() -> Vec<&'static str> {
-        Verdict::ALL.iter().map(|v| v.name()).collect()
+        Verdict::ALL.iter().map(|v| v.label()).collect()
     }
 
     #[new]
     #[pyo3(signature = (config=None))]
-    fn new(py: Python<'_>, config: Option<&PyNodeConfig>) -> PyResult<Self> {
+    fn new(config: Option<&PyNodeConfig>) -> PyResult<Self> {
         let cfg = config.map_or_else(NodeConfig::default, |c| c.0);
-        let node = Node::new(cfg).map_err(|e| param_error(py, e))?;
+        let node = Node::new(cfg).map_err(py_err)?;
         Ok(Self {
             inner: Box::new(node),
             verdict_buf: Vec::with_capacity(64),
@@ -492,43 +263,33 @@ impl PyNodeCore {
     #[pyo3(signature = (cycle, frames, last_call_us=0.0, missed_deadline=false))]
     fn cycle(
         &mut self,
-        py: Python<'_>,
         cycle: &Bound<'_, PyAny>,
         frames: &Bound<'_, PyAny>,
         last_call_us: f64,
         missed_deadline: bool,
     ) -> PyResult<PyCycleResult> {
         let cycle: u64 = cycle.extract().map_err(|_| {
-            error(
-                py,
-                "ParameterError",
-                format!("cycle must be an integer in 0..2**64, got {}", repr(cycle)),
-            )
+            ParameterError::new_err(format!(
+                "cycle must be an integer in 0..2**64, got {}",
+                repr(cycle)
+            ))
         })?;
         let items = frames.try_iter().map_err(|_| {
-            error(
-                py,
-                "FrameError",
-                format!(
-                    "frames must be a list of (can_id, data) pairs, got {}",
-                    repr(frames)
-                ),
-            )
+            FrameError::new_err(format!(
+                "frames must be a list of (can_id, data) pairs, got {}",
+                repr(frames)
+            ))
         })?;
         let mut ids: Vec<u32> = Vec::new();
         let mut datas: Vec<Vec<u8>> = Vec::new();
         for (i, item) in items.enumerate() {
             let item = item?;
             let (id, data): (u32, Vec<u8>) = item.extract().map_err(|_| {
-                error(
-                    py,
-                    "FrameError",
-                    format!(
-                        "frame {i}: each frame must be a (can_id: int in 0..2**32, data: bytes) \
-                         pair, got {}",
-                        repr(&item)
-                    ),
-                )
+                FrameError::new_err(format!(
+                    "frame {i}: each frame must be a (can_id: int in 0..2**32, data: bytes) \
+                     pair, got {}",
+                    repr(&item)
+                ))
             })?;
             ids.push(id);
             datas.push(data);
@@ -568,7 +329,7 @@ impl PyNodeCore {
     fn verdict_counts<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
         let d = PyDict::new(py);
         for (v, c) in Verdict::ALL.iter().zip(self.inner.verdict_counts().iter()) {
-            d.set_item(v.name(), *c)?;
+            d.set_item(v.label(), *c)?;
         }
         Ok(d)
     }

@@ -4,7 +4,7 @@ use numpy::{AllowTypeChange, PyArray2, PyArrayLikeDyn, PyUntypedArrayMethods};
 use orthosis_estimator::Svf;
 use pyo3::prelude::*;
 
-use crate::error::{param_error, shape_error};
+use crate::error::{py_err, ShapeError};
 
 /// Third-order Butterworth state-variable filter with exact first-order-hold discretization.
 ///
@@ -21,10 +21,8 @@ pub struct PySvf(pub Svf);
 impl PySvf {
     #[new]
     #[pyo3(signature = (cutoff_hz=40.0, dt=0.001))]
-    fn new(py: Python<'_>, cutoff_hz: f64, dt: f64) -> PyResult<Self> {
-        Svf::new(cutoff_hz, dt)
-            .map(Self)
-            .map_err(|e| param_error(py, e))
+    fn new(cutoff_hz: f64, dt: f64) -> PyResult<Self> {
+        Svf::new(cutoff_hz, dt).map(Self).map_err(py_err)
     }
 
     /// Filters the 1-D signal `x` from rest at its first sample; returns (N, 3): the filtered
@@ -35,10 +33,10 @@ impl PySvf {
         x: PyArrayLikeDyn<'py, f64, AllowTypeChange>,
     ) -> PyResult<Bound<'py, PyArray2<f64>>> {
         if x.ndim() != 1 {
-            return Err(shape_error(
-                py,
-                format!("`x` must be 1-D, got shape {:?}", x.shape()),
-            ));
+            return Err(ShapeError::new_err(format!(
+                "`x` must be 1-D, got shape {:?}",
+                x.shape()
+            )));
         }
         let v = x.as_array();
         let mut f = self.0;
