@@ -41,7 +41,14 @@ impl PyEstimatorConfig {
     #[new]
     #[pyo3(signature = (*args, **kwargs))]
     fn new(args: &Bound<'_, PyTuple>, kwargs: Option<&Bound<'_, PyDict>>) -> PyResult<Self> {
-        settings::build::<Self>(Self::base(), args, kwargs, settings::unexpected::<Self>).map(Self)
+        settings::build::<Self>(
+            Self::base(),
+            false,
+            args,
+            kwargs,
+            settings::unexpected::<Self>,
+        )
+        .map(Self)
     }
 
     /// Every setting as plain Python values (for sidecars and JSON).

@@ -49,7 +49,13 @@ impl PyBodyParams {
     #[new]
     #[pyo3(signature = (*args, **kwargs))]
     fn new(args: &Bound<'_, PyTuple>, kwargs: Option<&Bound<'_, PyDict>>) -> PyResult<Self> {
-        let v = settings::build::<Self>(Self::base(), args, kwargs, settings::unexpected::<Self>)?;
+        let v = settings::build::<Self>(
+            Self::base(),
+            false,
+            args,
+            kwargs,
+            settings::unexpected::<Self>,
+        )?;
         BodyParams::new(v).map(Self).map_err(py_err)
     }
 
@@ -74,7 +80,7 @@ impl PyBodyParams {
     #[pyo3(signature = (**changes))]
     fn replace(&self, py: Python<'_>, changes: Option<&Bound<'_, PyDict>>) -> PyResult<Self> {
         let none = PyTuple::empty(py);
-        let v = settings::build::<Self>(*self.0.values(), &none, changes, unknown_body)?;
+        let v = settings::build::<Self>(*self.0.values(), true, &none, changes, unknown_body)?;
         BodyParams::new(v).map(Self).map_err(py_err)
     }
 
@@ -127,7 +133,14 @@ impl PyFootParams {
     #[new]
     #[pyo3(signature = (*args, **kwargs))]
     fn new(args: &Bound<'_, PyTuple>, kwargs: Option<&Bound<'_, PyDict>>) -> PyResult<Self> {
-        settings::build::<Self>(Self::base(), args, kwargs, settings::unexpected::<Self>).map(Self)
+        settings::build::<Self>(
+            Self::base(),
+            false,
+            args,
+            kwargs,
+            settings::unexpected::<Self>,
+        )
+        .map(Self)
     }
 
     /// The five values by name.

@@ -34,9 +34,11 @@ fn names<C: Settings>(mut core: C) -> Vec<&'static str> {
 }
 
 /// Sets `T`'s fields from positional `args` (in field order) and `kwargs` onto `base`, then lets
-/// the core validate. `unknown` makes the error for a keyword that names no field.
+/// the core validate. `unknown` makes the error for a keyword that names no field; a field without
+/// a default must be given unless `base` is a complete configuration already (`replace`).
 pub fn build<T: Config>(
     base: T::Core,
+    complete: bool,
     args: &Bound<'_, PyTuple>,
     kwargs: Option<&Bound<'_, PyDict>>,
     unknown: fn(&str, &[&'static str]) -> PyErr,
@@ -77,7 +79,7 @@ pub fn build<T: Config>(
         }
         match given.iter().find(|(n, _)| *n == f.name) {
             Some((_, value)) => result = put(f, value),
-            None if f.required => {
+            None if f.required && !complete => {
                 result = Err(PyTypeError::new_err(format!(
                     "{}() missing required argument: '{}'",
                     <T as pyo3::PyClass>::NAME,
@@ -248,7 +250,10 @@ pub fn install<T: Config>(py: Python<'_>, cls: &Bound<'_, PyType>) -> PyResult<(
     let kind = parameter.getattr("POSITIONAL_OR_KEYWORD")?;
     let empty = parameter.getattr("empty")?;
     let mut params = Vec::new();
-    let mut doc = cls.getattr("__doc__")?.extract::<Option<String>>()?.unwrap_or_default();
+    let mut doc = cls
+        .getattr("__doc__")?
+        .extract::<Option<String>>()?
+        .unwrap_or_default();
     doc.push_str("\n\nParameters\n----------\n");
     let mut result: PyResult<()> = Ok(());
     let mut base = T::base();
