@@ -1,12 +1,15 @@
 """Type stub of the native module ``orthosis._core`` (the pyo3 binding of the Rust core).
 
-Hand-written; ``python -m mypy.stubtest orthosis._core`` checks it against the built module.
+Hand-written; ``tests/test_stub.py`` checks every signature (names, kinds, defaults, annotations)
+and every return type against the built module, ``python -m mypy.stubtest orthosis._core`` the
+names. The configuration classes follow the core's table (``__signature__`` of each class).
 Units are SI throughout, angles in radians. ``q = [phi1, phi2]`` are the absolute shank and thigh
 angles from the horizontal (paper Fig. 1); the encoders give the ankle angle ``phi1`` and the knee
 flexion ``kappa = phi1 - phi2``. Torques ``u = [M_A, M_K]`` in N m, ``M_K > 0`` extends the knee.
 """
 
-from typing import Any, Self, final
+from inspect import Signature
+from typing import Any, ClassVar, Literal, Self, TypeAlias, final
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -38,9 +41,32 @@ __all__ = [
 
 __version__: str
 
+_Seat: TypeAlias = Literal["balanced", "literal", "none"]
+_Source: TypeAlias = Literal["OBS", "GRF", "ID"]
+_Mode: TypeAlias = Literal["OFF", "ASSIST", "DEGRADED", "ZERO_TORQUE"]
+_State: TypeAlias = Literal["INIT", "CALIBRATING", "STANDBY", "ASSIST", "DEGRADED", "SAFE_STOP"]
+_Fault: TypeAlias = Literal[
+    "NONE",
+    "ENCODER_TIMEOUT",
+    "INSOLE_TIMEOUT",
+    "ENCODER_INVALID",
+    "INSOLE_INVALID",
+    "IMPLAUSIBLE_INPUT",
+    "NON_FINITE",
+    "DIVERGENCE",
+    "OVERRUN",
+    "ESTOP",
+    "DRIVE_TIMEOUT",
+    "DRIVE_FAULT",
+    "SELF_CHECK_FAILED",
+    "INTERNAL",
+]
+
 @final
 class BodyParams:
     """Body segment parameters (paper Table 1), validated at construction."""
+
+    __signature__: ClassVar[Signature]  # from the core's table
 
     def __new__(
         cls,
@@ -54,13 +80,9 @@ class BodyParams:
         d1: float = 0.0,
         d2: float = 0.0,
         g: float = 9.81,
-        phi1_0: float = ...,
-        phi2_0: float = ...,
+        phi1_0: float = 1.7453292519943295,
+        phi2_0: float = 0.08726646259971647,
     ) -> Self: ...
-    @staticmethod
-    def reference() -> BodyParams: ...
-    @staticmethod
-    def modified() -> BodyParams: ...
     @property
     def m1(self) -> float: ...
     @property
@@ -85,13 +107,20 @@ class BodyParams:
     def phi1_0(self) -> float: ...
     @property
     def phi2_0(self) -> float: ...
+    @staticmethod
+    def reference() -> BodyParams: ...
+    @staticmethod
+    def modified() -> BodyParams: ...
     def to_dict(self) -> dict[str, float]: ...
     def replace(self, **changes: float) -> BodyParams: ...
     def __eq__(self, other: object, /) -> bool: ...
 
+
 @final
 class FootParams:
     """Foot and insole geometry (DESIGN.md section 6); distances positive toward the toe."""
+
+    __signature__: ClassVar[Signature]  # from the core's table
 
     def __new__(
         cls,
@@ -121,17 +150,18 @@ class FootParams:
         self, shear: float, normal: float, cop: float
     ) -> tuple[float, float, float, float]: ...
 
+
 @final
 class Model:
     """The double-inverted-pendulum leg with seat forces (paper eqs. 1-20)."""
 
     def __new__(
-        cls, body: BodyParams, seat: str = "balanced", seat_clearance: float = 0.08
+        cls, body: BodyParams, seat: _Seat = "balanced", seat_clearance: float = 0.08
     ) -> Self: ...
     @property
     def body(self) -> BodyParams: ...
     @property
-    def seat(self) -> str: ...
+    def seat(self) -> _Seat: ...
     @property
     def seat_coefficients(self) -> tuple[float, float, float]: ...
     def positions(self, q: ArrayLike) -> NDArray[np.float64]: ...
@@ -181,11 +211,13 @@ class Svf:
 class EstimatorConfig:
     """Configuration of the estimator bundle (ID, GRF, OBS)."""
 
+    __signature__: ClassVar[Signature]  # from the core's table
+
     def __new__(
         cls,
         body: BodyParams | None = None,
         foot: FootParams | None = None,
-        seat: str = "balanced",
+        seat: _Seat = "balanced",
         seat_clearance: float = 0.08,
         cutoff_hz: float = 40.0,
         dt: float = 0.001,
@@ -201,7 +233,7 @@ class EstimatorConfig:
     @property
     def foot(self) -> FootParams: ...
     @property
-    def seat(self) -> str: ...
+    def seat(self) -> _Seat: ...
     @property
     def seat_clearance(self) -> float: ...
     @property
@@ -221,6 +253,7 @@ class EstimatorConfig:
     @property
     def calibration_samples(self) -> int: ...
     def to_dict(self) -> dict[str, Any]: ...
+
 
 @final
 class Estimates:
@@ -275,43 +308,99 @@ class Estimator:
 
 @final
 class NodeConfig:
-    """Configuration of the node core: estimators, assist law, supervisor thresholds, limits."""
+    """Configuration of the node core: estimators, assist law, limits, supervisor thresholds."""
+
+    __signature__: ClassVar[Signature]  # from the core's table
 
     def __new__(
         cls,
         estimator: EstimatorConfig | None = None,
         assist_ratio: float = 0.5,
-        source: str = "OBS",
+        source: _Source = "OBS",
         hard_limit_nm: float = 120.0,
         rate_limit_nm_per_s: float = 2000.0,
-        cycle_budget_us: float = 500.0,
-        require_drive_feedback: bool = True,
+        extension_band_rad: float = 0.17453292519943295,
+        extension_stop_rad: float = -0.03490658503988659,
+        flexion_band_rad: float = 0.17453292519943295,
+        flexion_stop_rad: float = 2.2689280275926285,
         degrade_after: int = 4,
         safe_stop_after: int = 10,
         recover_after: int = 20,
+        degraded_ramp_s: float = 0.1,
         safe_stop_ramp_rising_s: float = 0.3,
         safe_stop_ramp_static_s: float = 0.05,
-        degraded_ramp_s: float = 0.1,
+        support_threshold_nm: float = 10.0,
         startup_cycles: int = 250,
-        self_check_cycles: int = 50,
+        max_joint_speed_rad_s: float = 15.0,
+        normal_force_body_weights: tuple[float, float] = (-0.2, 2.0),
         innovation_gate_rad: float = 0.01,
+        innovation_cycles: int = 3,
         max_disturbance_nm: float = 150.0,
         max_disturbance_rate_nm_s: float = 5000.0,
-        max_joint_speed_rad_s: float = 15.0,
+        cycle_budget_us: float = 500.0,
+        overrun_cycles: int = 5,
+        self_check_cycles: int = 50,
+        require_drive_feedback: bool = True,
+        max_frame_age_cycles: int = 0,
     ) -> Self: ...
     @property
     def estimator(self) -> EstimatorConfig: ...
     @property
     def assist_ratio(self) -> float: ...
     @property
-    def source(self) -> str: ...
+    def source(self) -> _Source: ...
     @property
     def hard_limit_nm(self) -> float: ...
     @property
     def rate_limit_nm_per_s(self) -> float: ...
     @property
+    def extension_band_rad(self) -> float: ...
+    @property
+    def extension_stop_rad(self) -> float: ...
+    @property
+    def flexion_band_rad(self) -> float: ...
+    @property
+    def flexion_stop_rad(self) -> float: ...
+    @property
+    def degrade_after(self) -> int: ...
+    @property
+    def safe_stop_after(self) -> int: ...
+    @property
+    def recover_after(self) -> int: ...
+    @property
+    def degraded_ramp_s(self) -> float: ...
+    @property
+    def safe_stop_ramp_rising_s(self) -> float: ...
+    @property
+    def safe_stop_ramp_static_s(self) -> float: ...
+    @property
+    def support_threshold_nm(self) -> float: ...
+    @property
+    def startup_cycles(self) -> int: ...
+    @property
+    def max_joint_speed_rad_s(self) -> float: ...
+    @property
+    def normal_force_body_weights(self) -> tuple[float, float]: ...
+    @property
+    def innovation_gate_rad(self) -> float: ...
+    @property
+    def innovation_cycles(self) -> int: ...
+    @property
+    def max_disturbance_nm(self) -> float: ...
+    @property
+    def max_disturbance_rate_nm_s(self) -> float: ...
+    @property
     def cycle_budget_us(self) -> float: ...
+    @property
+    def overrun_cycles(self) -> int: ...
+    @property
+    def self_check_cycles(self) -> int: ...
+    @property
+    def require_drive_feedback(self) -> bool: ...
+    @property
+    def max_frame_age_cycles(self) -> int: ...
     def to_dict(self) -> dict[str, Any]: ...
+
 
 @final
 class CycleResult:
@@ -334,11 +423,11 @@ class CycleResult:
     @property
     def command_nm(self) -> float: ...
     @property
-    def mode(self) -> str: ...
+    def mode(self) -> _Mode: ...
     @property
-    def state(self) -> str: ...
+    def state(self) -> _State: ...
     @property
-    def fault(self) -> str: ...
+    def fault(self) -> _Fault: ...
     @property
     def id_nm(self) -> float: ...
     @property
@@ -377,9 +466,9 @@ class NodeCore:
     @property
     def config(self) -> NodeConfig: ...
     @property
-    def state(self) -> str: ...
+    def state(self) -> _State: ...
     @property
-    def fault(self) -> str: ...
+    def fault(self) -> _Fault: ...
     def cycle(
         self,
         cycle: int,
@@ -422,5 +511,5 @@ class E2eState:
     def last_counter(self) -> int | None: ...
     @property
     def stats(self) -> dict[str, int]: ...
-    def reset(self) -> Self: ...
+    def reset(self) -> None: ...
     def check(self, data_id: int, data: bytes | bytearray) -> dict[str, int | str]: ...
