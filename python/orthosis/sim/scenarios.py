@@ -15,10 +15,11 @@ d1 d2 g`` in SI units, ``phi1_0_deg phi2_0_deg`` in degrees).
 
 from __future__ import annotations
 
+import contextlib
 import copy
 import math
 import tomllib
-from collections.abc import Mapping
+from collections.abc import Iterator, Mapping
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
@@ -51,11 +52,34 @@ BODY_PARAM_KEYS: tuple[str, ...] = (
     "phi2_0_deg",
 )
 
-#: The paper's observer tuning (section 5.1, read with erratum 6): Q and S as continuous densities.
-PAPER_PROCESS_NOISE: tuple[float, ...] = (1.0, 1.0, 1.0, 1.0, 1e13, 1e13)
-PAPER_MEASUREMENT_NOISE: tuple[float, ...] = (1e2, 1e2)
+#: The core's defaults, which the scenario defaults below read (one source: the Rust core).
+_CORE = EstimatorConfig()
+_CORE_FOOT = FootParams()
 
-#: Every key a scenario may set, with its default.
+#: The paper's observer tuning (section 5.1, read with erratum 6): Q and S as continuous densities.
+PAPER_PROCESS_NOISE: tuple[float, ...] = tuple(_CORE.process_noise.tolist())
+PAPER_MEASUREMENT_NOISE: tuple[float, ...] = tuple(_CORE.measurement_noise.tolist())
+
+#: ``[foot]`` keys and the :class:`orthosis.FootParams` argument each sets.
+FOOT_ARGUMENTS: dict[str, str] = {
+    "mass_kg": "mass",
+    "ankle_height_m": "ankle_height",
+    "toe_m": "toe",
+    "heel_m": "heel",
+    "com_m": "com",
+}
+
+#: ``[estimator]`` keys that are :class:`orthosis.EstimatorConfig` arguments, and the argument.
+ESTIMATOR_ARGUMENTS: dict[str, str] = {
+    "seat": "seat",
+    "seat_clearance_m": "seat_clearance",
+    "grf_shear": "grf_shear",
+    "grf_inertia": "grf_inertia",
+    "seat_calibration": "seat_calibration",
+    "calibration_samples": "calibration_samples",
+}
+
+#: Every key a scenario may set, with its default (the estimators' and the foot's from the core).
 DEFAULTS: dict[str, Any] = {
     "name": "",
     "description": "",
@@ -64,26 +88,20 @@ DEFAULTS: dict[str, Any] = {
     "plant": {
         "body": "reference",
         "params": {},
-        "seat": "balanced",
-        "seat_clearance_m": 0.08,
+        "seat": _CORE.seat,
+        "seat_clearance_m": _CORE.seat_clearance,
     },
     "controller": {
         "kp": 400.0,
         "kd": 40.0,
-        "dt_s": 0.001,
+        "dt_s": _CORE.dt,
         "duration_s": 3.0,
         "rise_start_s": 0.5,
         "rise_end_s": 2.0,
         "start_deg": [100.0, 5.0],
         "end_deg": [90.0, 90.0],
     },
-    "foot": {
-        "mass_kg": 1.45,
-        "ankle_height_m": 0.08,
-        "toe_m": 0.15,
-        "heel_m": 0.05,
-        "com_m": 0.05,
-    },
+    "foot": {key: getattr(_CORE_FOOT, arg) for key, arg in FOOT_ARGUMENTS.items()},
     "sensors": {
         "angle_noise_rad": 0.0,
         "force_noise_n": 0.0,
@@ -100,22 +118,37 @@ DEFAULTS: dict[str, Any] = {
         "body": "reference",
         "initial_angles": "reference",
         "params": {},
-        "seat": "balanced",
-        "seat_clearance_m": 0.08,
-        "grf_shear": True,
-        "grf_inertia": False,
-        "seat_calibration": False,
-        "calibration_samples": 50,
+        **{key: getattr(_CORE, arg) for key, arg in ESTIMATOR_ARGUMENTS.items()},
     },
-    "svf": {"cutoff_hz": 40.0},
+    "svf": {"cutoff_hz": _CORE.cutoff_hz},
     "observer": {
         "process_noise": list(PAPER_PROCESS_NOISE),
         "measurement_noise": list(PAPER_MEASUREMENT_NOISE),
     },
 }
 
+
+def foot_arguments(foot: Mapping[str, Any]) -> dict[str, Any]:
+    """:class:`orthosis.FootParams` keywords from a ``[foot]`` table (keys it has)."""
+    return {arg: foot[key] for key, arg in FOOT_ARGUMENTS.items() if key in foot}
+
+
+def estimator_arguments(
+    estimator: Mapping[str, Any], svf: Mapping[str, Any], observer: Mapping[str, Any]
+) -> dict[str, Any]:
+    """:class:`orthosis.EstimatorConfig` keywords from resolved scenario tables.
+
+    The body, the foot and the step are the caller's; the rest comes from ``[estimator]``,
+    ``[svf]`` and ``[observer]``.
+    """
+    out = {arg: estimator[key] for key, arg in ESTIMATOR_ARGUMENTS.items()}
+    out["cutoff_hz"] = svf["cutoff_hz"]
+    for key in ("process_noise", "measurement_noise"):
+        out[key] = np.asarray(observer[key], dtype=np.float64)
+    return out
+
+
 _BODY_CHOICES = ("reference", "modified")
-_SEAT_CHOICES = ("balanced", "literal", "none")
 _PARAMS_TABLES = {("plant", "params"), ("estimator", "params")}
 
 
@@ -306,8 +339,8 @@ class Scenario:
     def plant_model(self) -> Model:
         """Build the plant's model (also the controller's: the human knows its own body)."""
         p = self.table["plant"]
-        _check_choice("plant.seat", p["seat"], _SEAT_CHOICES)
-        return Model(self.plant_body(), seat=p["seat"], seat_clearance=p["seat_clearance_m"])
+        with _at("plant"):
+            return Model(self.plant_body(), seat=p["seat"], seat_clearance=p["seat_clearance_m"])
 
     def controller(self, model: Model) -> ComputedTorqueController:
         """Build the human controller around `model`."""
@@ -316,14 +349,7 @@ class Scenario:
 
     def foot(self) -> FootParams:
         """Build the foot and insole geometry (the truth, and the estimators' assumption)."""
-        f = self.table["foot"]
-        return FootParams(
-            mass=f["mass_kg"],
-            ankle_height=f["ankle_height_m"],
-            toe=f["toe_m"],
-            heel=f["heel_m"],
-            com=f["com_m"],
-        )
+        return FootParams(**foot_arguments(self.table["foot"]))
 
     def sensor_settings(self) -> SensorSettings:
         """Build the settings of what the sensors add to the truth."""
@@ -361,31 +387,27 @@ class Scenario:
         orthosis.EstimatorConfig
             Configuration of ID, GRF and OBS.
         """
-        e = self.table["estimator"]
-        _check_choice("estimator.seat", e["seat"], _SEAT_CHOICES)
-        return EstimatorConfig(
-            body=self.estimator_body() if body is None else body,
-            foot=self.foot(),
-            seat=e["seat"],
-            seat_clearance=e["seat_clearance_m"],
-            cutoff_hz=self.table["svf"]["cutoff_hz"],
-            dt=self.dt_s,
-            process_noise=np.asarray(self.table["observer"]["process_noise"]),
-            measurement_noise=np.asarray(self.table["observer"]["measurement_noise"]),
-            grf_shear=e["grf_shear"],
-            grf_inertia=e["grf_inertia"],
-            seat_calibration=e["seat_calibration"],
-            calibration_samples=e["calibration_samples"],
-        )
+        t = self.table
+        with _at("estimator"):
+            return EstimatorConfig(
+                body=self.estimator_body() if body is None else body,
+                foot=self.foot(),
+                dt=self.dt_s,
+                **estimator_arguments(t["estimator"], t["svf"], t["observer"]),
+            )
 
     def to_toml(self) -> str:
         """Write the resolved configuration as TOML text (what a user would copy)."""
         return dump_toml(self.table)
 
 
-def _check_choice(path: str, value: str, choices: tuple[str, ...]) -> None:
-    if value not in choices:
-        raise ConfigError(f"{path} must be one of {choices}, got {value!r}")
+@contextlib.contextmanager
+def _at(section: str) -> Iterator[None]:
+    """Prefix the core's ConfigError (an unknown seat, say) with the scenario section."""
+    try:
+        yield
+    except ConfigError as exc:
+        raise ConfigError(f"{section}: {exc}") from exc
 
 
 def scenario_path(name: str) -> Path:

@@ -37,12 +37,15 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 from orthosis._core import BodyParams, EstimatorConfig, FootParams
 from orthosis.errors import ConfigError
 from orthosis.sim.anthropometry import subject_from_anthropometry
-from orthosis.sim.scenarios import BODY_PARAM_KEYS, DEFAULTS
+from orthosis.sim.scenarios import (
+    BODY_PARAM_KEYS,
+    DEFAULTS,
+    estimator_arguments,
+    foot_arguments,
+)
 
 _SECTIONS: dict[str, tuple[str, ...]] = {
     "anthropometry": ("body_mass_kg", "height_m"),
@@ -110,9 +113,7 @@ class SubjectSpec:
                 changes[name] = math.radians(self.body[f"{name}_deg"])
         if changes:
             body = body.replace(**changes)
-        foot = FootParams(
-            mass=mass, ankle_height=ankle_height, toe=f["toe_m"], heel=f["heel_m"], com=f["com_m"]
-        )
+        foot = FootParams(**{**foot_arguments(f), "mass": mass, "ankle_height": ankle_height})
         return body, foot
 
     def config(self, dt_s: float, has_shear: bool) -> EstimatorConfig:
@@ -133,20 +134,9 @@ class SubjectSpec:
         """
         body, foot = self.body_and_foot()
         e = {**DEFAULTS["estimator"], **DEFAULTS["svf"], **DEFAULTS["observer"], **self.estimator}
-        return EstimatorConfig(
-            body=body,
-            foot=foot,
-            seat=e["seat"],
-            seat_clearance=e.get("seat_clearance_m", 0.08),
-            cutoff_hz=e["cutoff_hz"],
-            dt=dt_s,
-            process_noise=np.asarray(e["process_noise"], dtype=np.float64),
-            measurement_noise=np.asarray(e["measurement_noise"], dtype=np.float64),
-            grf_shear=bool(e["grf_shear"]) and has_shear,
-            grf_inertia=e["grf_inertia"],
-            seat_calibration=e["seat_calibration"],
-            calibration_samples=e["calibration_samples"],
-        )
+        args = estimator_arguments(e, e, e)
+        args["grf_shear"] = bool(args["grf_shear"]) and has_shear
+        return EstimatorConfig(body=body, foot=foot, dt=dt_s, **args)
 
 
 def load_subject(path: Path) -> SubjectSpec:
