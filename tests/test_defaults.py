@@ -1,8 +1,8 @@
 """Every default is the core's, and every configuration field is settable and readable.
 
 The scenario defaults, the scenario files' headers, the API notes and the binding's own
-signatures are read from, or checked against, the Rust core's table. Also: every configuration field can be set and read from Python (none is read-only), under the
-name that ``to_dict`` uses.
+signatures are read from, or checked against, the Rust core's table. Every configuration field
+can be set and read from Python (none is read-only), under the name that ``to_dict`` uses.
 """
 
 from __future__ import annotations
