@@ -3,7 +3,7 @@
 :class:`safety_figures.Rig` (tools/safety_figures.py) drives :class:`orthosis.NodeCore` with the
 frames of the ``cop-step`` sit-to-stand; each test changes, drops or adds frames at chosen
 cycles and asserts the verdicts, the exact state transitions and reaction times of the ladder
-(supervisor.rs: DEGRADED after 4 invalid cycles, SAFE_STOP after 10, 1 ms per cycle), and that a
+(supervisor/: DEGRADED after 4 invalid cycles, SAFE_STOP after 10, 1 ms per cycle), and that a
 rejected frame changes nothing (the estimates equal those of a run without that frame).
 
 Cycle ``K`` = 1000 (1.0 s) is mid-rise: knee flexion 75 deg, reference knee torque 213 N m, OBS
