@@ -3,57 +3,21 @@
 use numpy::ndarray::{Array1, Array2, Array3};
 use numpy::{AllowTypeChange, PyArray1, PyArray2, PyArray3, PyArrayLikeDyn, PyUntypedArrayMethods};
 use orthosis_estimator::grf::InsoleForces;
-use orthosis_estimator::{
-    Estimates, Estimator, EstimatorConfig, InputValidity, ParamError, Sample,
-};
+use orthosis_estimator::{Estimates, Estimator, EstimatorConfig, InputValidity, Sample};
 use pyo3::prelude::*;
-use pyo3::types::{PyDict, PyDictMethods, PyTuple};
+use pyo3::types::{PyDict, PyDictMethods};
 
 use crate::error::{py_err, ShapeError};
-use crate::settings::{self, Config};
+use crate::settings::{self, config_class};
 
-/// Configuration of the estimator bundle (ID, GRF, OBS).
-#[pyclass(
-    name = "EstimatorConfig",
-    module = "orthosis._core",
-    frozen,
-    skip_from_py_object
-)]
-#[derive(Clone)]
-pub struct PyEstimatorConfig(pub EstimatorConfig);
-
-impl Config for PyEstimatorConfig {
-    type Core = EstimatorConfig;
-    fn base() -> EstimatorConfig {
-        EstimatorConfig::default()
-    }
-    fn core(&self) -> &EstimatorConfig {
-        &self.0
-    }
-    /// The estimator's constructor, which also runs the observer's Riccati iteration.
-    fn check(core: &EstimatorConfig) -> Result<(), ParamError> {
-        Estimator::new(*core).map(|_| ())
-    }
-}
-
-#[pymethods]
-impl PyEstimatorConfig {
-    #[new]
-    #[pyo3(signature = (*args, **kwargs))]
-    fn new(args: &Bound<'_, PyTuple>, kwargs: Option<&Bound<'_, PyDict>>) -> PyResult<Self> {
-        settings::build::<Self>(
-            Self::base(),
-            false,
-            args,
-            kwargs,
-            settings::unexpected::<Self>,
-        )
-        .map(Self)
-    }
-
-    /// Every setting as plain Python values (for sidecars and JSON).
-    fn to_dict<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
-        settings::dict(py, self.0)
+config_class! {
+    /// Configuration of the estimator bundle (ID, GRF, OBS).
+    PyEstimatorConfig(EstimatorConfig) as "EstimatorConfig" {
+        core: EstimatorConfig,
+        base: EstimatorConfig::default(),
+        values: settings::same,
+        // The estimator's constructor, which also runs the observer's Riccati iteration.
+        wrap: |c| Estimator::new(c).map(|_| c),
     }
 }
 

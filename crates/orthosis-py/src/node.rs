@@ -1,59 +1,26 @@
 //! `NodeConfig`, `CycleResult` and `NodeCore`: the per-cycle core call of the estimator node.
 
 use orthosis_estimator::node::{CycleOutput, Node, NodeConfig, RxFrame, Verdict};
-use orthosis_estimator::{Labelled, ParamError};
+use orthosis_estimator::Labelled;
 use pyo3::prelude::*;
-use pyo3::types::{PyBytes, PyDict, PyDictMethods, PyTuple};
+use pyo3::types::{PyBytes, PyDict, PyDictMethods};
 
 use crate::error::{py_err, FrameError, ParameterError};
 use crate::estimator::PyEstimates;
-use crate::settings::{self, Config};
+use crate::settings::{self, config_class};
 
-/// Configuration of the node core: estimators, assist law, command limits, supervisor thresholds.
-///
-/// The thresholds' meaning and the reactions they give: `crates/estimator/src/supervisor/` and
-/// docs/safety.md.
-#[pyclass(
-    name = "NodeConfig",
-    module = "orthosis._core",
-    frozen,
-    skip_from_py_object
-)]
-#[derive(Clone)]
-pub struct PyNodeConfig(pub NodeConfig);
-
-impl Config for PyNodeConfig {
-    type Core = NodeConfig;
-    fn base() -> NodeConfig {
-        NodeConfig::default()
-    }
-    fn core(&self) -> &NodeConfig {
-        &self.0
-    }
-    /// The node's constructor: every check of the core, the estimators' included.
-    fn check(core: &NodeConfig) -> Result<(), ParamError> {
-        Node::new(*core).map(|_| ())
-    }
-}
-
-#[pymethods]
-impl PyNodeConfig {
-    #[new]
-    #[pyo3(signature = (*args, **kwargs))]
-    fn new(args: &Bound<'_, PyTuple>, kwargs: Option<&Bound<'_, PyDict>>) -> PyResult<Self> {
-        settings::build::<Self>(
-            Self::base(),
-            false,
-            args,
-            kwargs,
-            settings::unexpected::<Self>,
-        )
-        .map(Self)
-    }
-
-    /// Every setting as plain Python values (for sidecars and JSON).
-    fn to_dict<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
-        settings::dict(py, self.0)
+config_class! {
+    /// Configuration of the node core: estimators, assist law, command limits, supervisor
+    /// thresholds.
+    ///
+    /// The thresholds' meaning and the reactions they give: `crates/estimator/src/supervisor/` and
+    /// docs/safety.md.
+    PyNodeConfig(NodeConfig) as "NodeConfig" {
+        core: NodeConfig,
+        base: NodeConfig::default(),
+        values: settings::same,
+        // The node's constructor: every check of the core, the estimators' included.
+        wrap: |c| Node::new(c).map(|_| c),
     }
 }
 

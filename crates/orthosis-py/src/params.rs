@@ -2,39 +2,13 @@
 
 use numpy::{AllowTypeChange, PyArrayLikeDyn};
 use orthosis_estimator::grf::GroundReaction;
-use orthosis_estimator::{BodyParams, BodyValues, FootParams, ParamError, Settings};
+use orthosis_estimator::{BodyParams, BodyValues, FootParams};
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyTuple};
 
 use crate::convert::{finite, vec2};
-use crate::error::{py_err, NumericalError, ParameterError};
-use crate::settings::{self, Config};
-
-/// Body segment parameters (paper Table 1), SI units, angles in rad; validated at construction.
-///
-/// The masses, inertias and lengths must be given; the damping, gravity and the seated pose default
-/// to Table 1 "Ref.".
-#[pyclass(
-    name = "BodyParams",
-    module = "orthosis._core",
-    frozen,
-    skip_from_py_object
-)]
-#[derive(Clone)]
-pub struct PyBodyParams(pub BodyParams);
-
-impl Config for PyBodyParams {
-    type Core = BodyValues;
-    fn base() -> BodyValues {
-        BodyParams::REFERENCE
-    }
-    fn core(&self) -> &BodyValues {
-        self.0.values()
-    }
-    fn check(core: &BodyValues) -> Result<(), ParamError> {
-        BodyParams::new(*core).map(|_| ())
-    }
-}
+use crate::error::{NumericalError, ParameterError};
+use crate::settings::{self, config_class};
 
 /// `ParameterError` for a change that names no body parameter.
 fn unknown_body(key: &str, names: &[&'static str]) -> PyErr {
@@ -44,19 +18,17 @@ fn unknown_body(key: &str, names: &[&'static str]) -> PyErr {
     ))
 }
 
-#[pymethods]
-impl PyBodyParams {
-    #[new]
-    #[pyo3(signature = (*args, **kwargs))]
-    fn new(args: &Bound<'_, PyTuple>, kwargs: Option<&Bound<'_, PyDict>>) -> PyResult<Self> {
-        let v = settings::build::<Self>(
-            Self::base(),
-            false,
-            args,
-            kwargs,
-            settings::unexpected::<Self>,
-        )?;
-        BodyParams::new(v).map(Self).map_err(py_err)
+config_class! {
+    /// Body segment parameters (paper Table 1), SI units, angles in rad; validated at
+    /// construction.
+    ///
+    /// The masses, inertias and lengths must be given; the damping, gravity and the seated pose
+    /// default to Table 1 "Ref.".
+    PyBodyParams(BodyParams) as "BodyParams" {
+        core: BodyValues,
+        base: BodyParams::REFERENCE,
+        values: BodyParams::values,
+        wrap: BodyParams::new,
     }
 
     /// Table 1 "Ref." (100 kg subject).
@@ -71,17 +43,11 @@ impl PyBodyParams {
         Self(BodyParams::modified())
     }
 
-    /// All twelve values by name.
-    fn to_dict<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
-        settings::dict(py, *self.0.values())
-    }
-
     /// A validated copy with some values changed, e.g. ``p.replace(m1=5.0)``.
     #[pyo3(signature = (**changes))]
     fn replace(&self, py: Python<'_>, changes: Option<&Bound<'_, PyDict>>) -> PyResult<Self> {
         let none = PyTuple::empty(py);
-        let v = settings::build::<Self>(*self.0.values(), true, &none, changes, unknown_body)?;
-        BodyParams::new(v).map(Self).map_err(py_err)
+        settings::build::<Self>(*self.0.values(), true, &none, changes, unknown_body)
     }
 
     fn __eq__(&self, other: &Bound<'_, PyAny>) -> bool {
@@ -89,10 +55,6 @@ impl PyBodyParams {
             .cast::<PyBodyParams>()
             .map(|o| o.get().0 == self.0)
             .unwrap_or(false)
-    }
-
-    fn __repr__(&self, py: Python<'_>) -> PyResult<String> {
-        settings::repr::<Self>(py, *self.0.values())
     }
 
     /// Pickles as the class called with the twelve values in order.
@@ -105,47 +67,13 @@ impl PyBodyParams {
     }
 }
 
-/// Foot and insole geometry (DESIGN.md section 6); distances (m) positive toward the toe.
-#[pyclass(
-    name = "FootParams",
-    module = "orthosis._core",
-    frozen,
-    skip_from_py_object
-)]
-#[derive(Clone)]
-pub struct PyFootParams(pub FootParams);
-
-impl Config for PyFootParams {
-    type Core = FootParams;
-    fn base() -> FootParams {
-        FootParams::DEFAULT
-    }
-    fn core(&self) -> &FootParams {
-        &self.0
-    }
-    fn check(core: &FootParams) -> Result<(), ParamError> {
-        core.validate()
-    }
-}
-
-#[pymethods]
-impl PyFootParams {
-    #[new]
-    #[pyo3(signature = (*args, **kwargs))]
-    fn new(args: &Bound<'_, PyTuple>, kwargs: Option<&Bound<'_, PyDict>>) -> PyResult<Self> {
-        settings::build::<Self>(
-            Self::base(),
-            false,
-            args,
-            kwargs,
-            settings::unexpected::<Self>,
-        )
-        .map(Self)
-    }
-
-    /// The five values by name.
-    fn to_dict<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
-        settings::dict(py, self.0)
+config_class! {
+    /// Foot and insole geometry (DESIGN.md section 6); distances (m) positive toward the toe.
+    PyFootParams(FootParams) as "FootParams" {
+        core: FootParams,
+        base: FootParams::DEFAULT,
+        values: settings::same,
+        wrap: FootParams::new,
     }
 
     /// Centre of pressure (m, toward the toe), eq. (23), from the toe and heel normal forces (N).
@@ -198,9 +126,5 @@ impl PyFootParams {
             s.toe_shear_n,
             s.heel_shear_n,
         )
-    }
-
-    fn __repr__(&self, py: Python<'_>) -> PyResult<String> {
-        settings::repr::<Self>(py, self.0)
     }
 }

@@ -14,17 +14,82 @@ use crate::error::{py_err, ShapeError};
 use crate::estimator::PyEstimatorConfig;
 use crate::params::{PyBodyParams, PyFootParams};
 
-/// A Python class around one core configuration.
+/// A Python class around one core configuration (see [`config_class!`]).
 pub trait Config: pyo3::PyClass<Frozen = pyo3::pyclass::boolean_struct::True> + Sync {
     /// The core configuration.
     type Core: Settings + Send + Sync + 'static;
     /// Where arguments start from: the core's defaults.
     fn base() -> Self::Core;
-    /// The wrapped configuration.
-    fn core(&self) -> &Self::Core;
-    /// The core constructor's validation of a complete configuration.
-    fn check(core: &Self::Core) -> Result<(), ParamError>;
+    /// The wrapped configuration's fields.
+    fn values(&self) -> &Self::Core;
+    /// The class around a complete configuration, after the core constructor's validation.
+    fn wrap(core: Self::Core) -> Result<Self, ParamError>;
 }
+
+/// `x` itself: the fields of a configuration that is its own table.
+pub fn same<T>(x: &T) -> &T {
+    x
+}
+
+/// Defines a configuration class: the frozen pyclass around the core's `$inner`, its [`Config`]
+/// (`$core` the table, from `$base`, read with `$values`, validated into `$inner` by `$wrap`) and
+/// its methods: the constructor (positional in field order, or keywords), `to_dict`, `__repr__`,
+/// and `$methods`.
+macro_rules! config_class {
+    (
+        $(#[$doc:meta])*
+        $py:ident($inner:ty) as $name:literal {
+            core: $core:ty,
+            base: $base:expr,
+            values: $values:expr,
+            wrap: $wrap:expr $(,)?
+        }
+        $($methods:tt)*
+    ) => {
+        $(#[$doc])*
+        #[pyclass(name = $name, module = "orthosis._core", frozen, skip_from_py_object)]
+        #[derive(Clone)]
+        pub struct $py(pub $inner);
+
+        impl $crate::settings::Config for $py {
+            type Core = $core;
+            fn base() -> $core {
+                $base
+            }
+            fn values(&self) -> &$core {
+                $values(&self.0)
+            }
+            fn wrap(core: $core) -> Result<Self, orthosis_estimator::ParamError> {
+                $wrap(core).map(Self)
+            }
+        }
+
+        #[pymethods]
+        impl $py {
+            #[new]
+            #[pyo3(signature = (*args, **kwargs))]
+            fn new(
+                args: &Bound<'_, pyo3::types::PyTuple>,
+                kwargs: Option<&Bound<'_, pyo3::types::PyDict>>,
+            ) -> PyResult<Self> {
+                use $crate::settings::{build, unexpected, Config};
+                build::<Self>(Self::base(), false, args, kwargs, unexpected::<Self>)
+            }
+
+            /// Every value by name, as plain Python values (for sidecars and JSON).
+            fn to_dict<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, pyo3::types::PyDict>> {
+                $crate::settings::dict(py, *$crate::settings::Config::values(self))
+            }
+
+            fn __repr__(&self, py: Python<'_>) -> PyResult<String> {
+                $crate::settings::repr::<Self>(py, *$crate::settings::Config::values(self))
+            }
+
+            $($methods)*
+        }
+    };
+}
+pub(crate) use config_class;
 
 /// Every field's name, in order.
 fn names<C: Settings>(mut core: C) -> Vec<&'static str> {
@@ -34,7 +99,7 @@ fn names<C: Settings>(mut core: C) -> Vec<&'static str> {
 }
 
 /// Sets `T`'s fields from positional `args` (in field order) and `kwargs` onto `base`, then lets
-/// the core validate. `unknown` makes the error for a keyword that names no field; a field without
+/// the core validate ([`Config::wrap`]). `unknown` makes the error for a keyword that names no field; a field without
 /// a default must be given unless `base` is a complete configuration already (`replace`).
 pub fn build<T: Config>(
     base: T::Core,
@@ -42,7 +107,7 @@ pub fn build<T: Config>(
     args: &Bound<'_, PyTuple>,
     kwargs: Option<&Bound<'_, PyDict>>,
     unknown: fn(&str, &[&'static str]) -> PyErr,
-) -> PyResult<T::Core> {
+) -> PyResult<T> {
     let all = names(base);
     if args.len() > all.len() {
         return Err(PyTypeError::new_err(format!(
@@ -90,8 +155,7 @@ pub fn build<T: Config>(
         }
     });
     result?;
-    T::check(&core).map_err(py_err)?;
-    Ok(core)
+    T::wrap(core).map_err(py_err)
 }
 
 /// The `TypeError` of a keyword that is not an argument.
@@ -267,7 +331,7 @@ pub fn install<T: Config>(py: Python<'_>, cls: &Bound<'_, PyType>) -> PyResult<(
                 let py = args.py();
                 let slf = args.get_item(0)?;
                 let slf = slf.cast::<T>().map_err(PyErr::from)?;
-                get(py, *slf.get().core(), name).map(Bound::unbind)
+                get(py, *slf.get().values(), name).map(Bound::unbind)
             })?;
             let prop = property.call1((getter, py.None(), py.None(), f.doc))?;
             cls.setattr(name, prop)?;
