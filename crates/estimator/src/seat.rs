@@ -5,7 +5,7 @@
 //! above it both vanish. Both forces and their first derivatives are continuous at `h_SO`.
 
 use crate::params::{BodyParams, ParamError};
-use crate::settings::Labelled;
+use crate::settings::labelled;
 
 /// How `c_h` of eq. (19) is chosen.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -20,18 +20,11 @@ pub enum SeatKind {
     None,
 }
 
-impl Labelled for SeatKind {
-    const WHAT: &'static str = "seat";
-    const ALL: &'static [Self] = &[Self::Balanced, Self::Literal, Self::None];
-
-    fn label(self) -> &'static str {
-        match self {
-            Self::Balanced => "balanced",
-            Self::Literal => "literal",
-            Self::None => "none",
-        }
-    }
-}
+labelled!(SeatKind, "seat", {
+    Balanced => "balanced",
+    Literal => "literal",
+    None => "none",
+});
 
 /// The seat of one model, built from that model's own parameters and seated pose.
 #[derive(Debug, Clone, Copy, PartialEq)]

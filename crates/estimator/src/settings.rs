@@ -46,6 +46,23 @@ pub trait Labelled: Copy + PartialEq + 'static {
     }
 }
 
+/// Implements [`Labelled`] for an enum from its variants and their labels, in order.
+macro_rules! labelled {
+    ($ty:ty, $what:literal, { $($variant:ident => $label:literal),+ $(,)? }) => {
+        impl $crate::settings::Labelled for $ty {
+            const WHAT: &'static str = $what;
+            const ALL: &'static [Self] = &[$(Self::$variant),+];
+
+            fn label(self) -> &'static str {
+                match self {
+                    $(Self::$variant => $label),+
+                }
+            }
+        }
+    };
+}
+pub(crate) use labelled;
+
 fn nth_label<T: Labelled>(i: usize) -> Option<&'static str> {
     T::ALL.get(i).map(|v| v.label())
 }

@@ -6,7 +6,7 @@ use orthosis_estimator::observer::{Observer, ObserverConfig};
 use orthosis_estimator::settings::{Count, Field, Labelled, Rule, Settings, Slot};
 use orthosis_estimator::supervisor::{Shaper, ShapingConfig, Supervisor, SupervisorConfig};
 use orthosis_estimator::{
-    BodyParams, BodyValues, Estimator, EstimatorConfig, FootParams, Model, ParamError, SeatKind,
+    BodyParams, Estimator, EstimatorConfig, FootParams, Model, ParamError, SeatKind,
 };
 
 const DT: f64 = 1e-3;
@@ -60,117 +60,66 @@ fn node_fields_are_unique_and_flat() {
     assert_eq!(names(BodyParams::REFERENCE).len(), 12);
 }
 
+/// `S::default()` changed by `f`.
+fn with<S: Default>(f: impl FnOnce(&mut S)) -> S {
+    let mut s = S::default();
+    f(&mut s);
+    s
+}
+
 #[test]
 fn the_ladder_is_checked_by_the_core() {
-    let bad = SupervisorConfig {
-        degrade_after: 10,
-        safe_stop_after: 10,
-        ..SupervisorConfig::default()
-    };
     let order = ParamError::Order {
         lower: "degrade_after",
         upper: "safe_stop_after",
     };
+    let bad = with(|s: &mut SupervisorConfig| s.safe_stop_after = s.degrade_after);
     assert_eq!(Supervisor::new(bad, DT).err(), Some(order));
-    let node = NodeConfig {
-        supervisor: bad,
-        ..NodeConfig::default()
-    };
+    let node = with(|n: &mut NodeConfig| n.supervisor = bad);
     assert_eq!(Node::new(node).err(), Some(order));
-    let zero = SupervisorConfig {
-        degrade_after: 0,
-        ..SupervisorConfig::default()
-    };
-    assert_eq!(
-        Supervisor::new(zero, DT).err(),
-        Some(ParamError::NotPositive("degrade_after"))
-    );
-    let window = SupervisorConfig {
-        overrun_cycles: 65,
-        ..SupervisorConfig::default()
-    };
-    assert_eq!(
-        window.validate(),
-        Err(ParamError::OutOfRange("overrun_cycles"))
-    );
+    let zero = with(|s: &mut SupervisorConfig| s.degrade_after = 0);
+    let e = ParamError::NotPositive("degrade_after");
+    assert_eq!(Supervisor::new(zero, DT).err(), Some(e));
+    let window = with(|s: &mut SupervisorConfig| s.overrun_cycles = 65);
+    let e = ParamError::OutOfRange("overrun_cycles");
+    assert_eq!(window.validate(), Err(e));
+    let e = ParamError::NotPositive("dt");
     assert_eq!(
         Supervisor::new(SupervisorConfig::default(), 0.0).err(),
-        Some(ParamError::NotPositive("dt"))
+        Some(e)
     );
     assert!(Supervisor::new(SupervisorConfig::default(), DT).is_ok());
 }
 
 #[test]
 fn shaping_and_node_limits_are_checked_by_the_core() {
-    let s = ShapingConfig {
-        rate_limit_nm_s: f64::NAN,
-        ..ShapingConfig::default()
-    };
-    assert_eq!(
-        Shaper::new(s, DT).err(),
-        Some(ParamError::NotFinite("rate_limit_nm_per_s"))
-    );
-    let high = NodeConfig {
-        shaping: ShapingConfig {
-            hard_limit_nm: 301.0,
-            ..ShapingConfig::default()
-        },
-        ..NodeConfig::default()
-    };
-    assert_eq!(
-        Node::new(high).err(),
-        Some(ParamError::OutOfRange("hard_limit_nm"))
-    );
-    let ratio = NodeConfig {
-        assist_ratio: -0.5,
-        ..NodeConfig::default()
-    };
-    assert_eq!(
-        Node::new(ratio).err(),
-        Some(ParamError::Negative("assist_ratio"))
-    );
+    let s = with(|s: &mut ShapingConfig| s.rate_limit_nm_s = f64::NAN);
+    let e = ParamError::NotFinite("rate_limit_nm_per_s");
+    assert_eq!(Shaper::new(s, DT).err(), Some(e));
+    let high = with(|n: &mut NodeConfig| n.shaping.hard_limit_nm = 301.0);
+    let e = ParamError::OutOfRange("hard_limit_nm");
+    assert_eq!(Node::new(high).err(), Some(e));
+    let ratio = with(|n: &mut NodeConfig| n.assist_ratio = -0.5);
+    let e = ParamError::Negative("assist_ratio");
+    assert_eq!(Node::new(ratio).err(), Some(e));
 }
 
 #[test]
 fn estimator_config_is_checked_by_the_core() {
-    let nyquist = EstimatorConfig {
-        cutoff_hz: 600.0,
-        ..EstimatorConfig::default()
-    };
-    assert_eq!(
-        Estimator::new(nyquist).err(),
-        Some(ParamError::OutOfRange("cutoff_hz"))
-    );
-    let noise = EstimatorConfig {
-        observer: ObserverConfig {
-            measurement_noise: [100.0, 0.0],
-            ..ObserverConfig::default()
-        },
-        ..EstimatorConfig::default()
-    };
-    assert_eq!(
-        Estimator::new(noise).err(),
-        Some(ParamError::NotPositive("measurement_noise"))
-    );
-    let foot = EstimatorConfig {
-        foot: FootParams {
-            mass_kg: -1.0,
-            ..FootParams::DEFAULT
-        },
-        ..EstimatorConfig::default()
-    };
+    let nyquist = with(|c: &mut EstimatorConfig| c.cutoff_hz = 600.0);
+    let e = ParamError::OutOfRange("cutoff_hz");
+    assert_eq!(Estimator::new(nyquist).err(), Some(e));
+    let noise = with(|c: &mut EstimatorConfig| c.observer.measurement_noise = [100.0, 0.0]);
+    let e = ParamError::NotPositive("measurement_noise");
+    assert_eq!(Estimator::new(noise).err(), Some(e));
+    let foot = with(|c: &mut EstimatorConfig| c.foot.mass_kg = -1.0);
     assert_eq!(
         Estimator::new(foot).err(),
         Some(ParamError::Negative("mass"))
     );
-    let samples = EstimatorConfig {
-        calibration_samples: 0,
-        ..EstimatorConfig::default()
-    };
-    assert_eq!(
-        samples.validate(),
-        Err(ParamError::NotPositive("calibration_samples"))
-    );
+    let samples = with(|c: &mut EstimatorConfig| c.calibration_samples = 0);
+    let e = ParamError::NotPositive("calibration_samples");
+    assert_eq!(samples.validate(), Err(e));
 }
 
 #[test]
@@ -185,12 +134,8 @@ fn the_observer_takes_the_one_step() {
     let fine = Observer::new(model, &cfg, 1e-3).unwrap();
     let coarse = Observer::new(model, &cfg, 2e-3).unwrap();
     assert_ne!(fine.initial_covariance(), coarse.initial_covariance());
-    let est = Estimator::new(EstimatorConfig {
-        dt: 2e-3,
-        cutoff_hz: 20.0,
-        ..EstimatorConfig::default()
-    })
-    .unwrap();
+    let cfg = with(|c: &mut EstimatorConfig| (c.dt, c.cutoff_hz) = (2e-3, 20.0));
+    let est = Estimator::new(cfg).unwrap();
     assert_eq!(
         est.observer().initial_covariance(),
         coarse.initial_covariance()
@@ -199,10 +144,8 @@ fn the_observer_takes_the_one_step() {
 
 #[test]
 fn body_values_check_required_and_rules() {
-    let bad = BodyValues {
-        g: 0.0,
-        ..BodyParams::REFERENCE
-    };
+    let mut bad = BodyParams::REFERENCE;
+    bad.g = 0.0;
     assert_eq!(BodyParams::new(bad), Err(ParamError::NotPositive("g")));
     let mut required = Vec::new();
     let mut v = BodyParams::REFERENCE;

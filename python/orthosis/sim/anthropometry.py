@@ -47,6 +47,10 @@ from dataclasses import dataclass
 from orthosis._core import BodyParams, FootParams
 from orthosis.errors import ParameterError
 
+#: The core's defaults of what the anthropometry does not derive: the seated pose and the insole.
+_POSE = BodyParams.reference()
+_INSOLE = FootParams()
+
 #: Winter (2009) Table 4.1: segment mass fractions of body mass.
 SHANK_MASS_FRACTION = 0.0465
 THIGH_MASS_FRACTION = 0.100
@@ -86,11 +90,11 @@ class Subject:
 def subject_from_anthropometry(
     body_mass_kg: float,
     height_m: float,
-    phi1_0_deg: float = 100.0,
-    phi2_0_deg: float = 5.0,
-    toe_m: float = 0.15,
-    heel_m: float = 0.05,
-    foot_com_m: float = 0.05,
+    phi1_0_deg: float = math.degrees(_POSE.phi1_0),
+    phi2_0_deg: float = math.degrees(_POSE.phi2_0),
+    toe_m: float = _INSOLE.toe,
+    heel_m: float = _INSOLE.heel,
+    foot_com_m: float = _INSOLE.com,
 ) -> Subject:
     """Derive one leg's model parameters from body mass and height (Winter 2009, module docstring).
 

@@ -2,7 +2,7 @@
 
 use crate::estimator::EstimatorConfig;
 use crate::params::ParamError;
-use crate::settings::{Field, Labelled, Rule, Settings, Slot};
+use crate::settings::{labelled, Field, Labelled, Rule, Settings, Slot};
 use crate::supervisor::{ShapingConfig, SupervisorConfig};
 
 use super::Verdict;
@@ -18,18 +18,11 @@ pub enum AssistSource {
     Obs,
 }
 
-impl Labelled for AssistSource {
-    const WHAT: &'static str = "assist source";
-    const ALL: &'static [Self] = &[Self::Obs, Self::Grf, Self::Id];
-
-    fn label(self) -> &'static str {
-        match self {
-            Self::Id => "ID",
-            Self::Grf => "GRF",
-            Self::Obs => "OBS",
-        }
-    }
-}
+labelled!(AssistSource, "assist source", {
+    Obs => "OBS",
+    Grf => "GRF",
+    Id => "ID",
+});
 
 impl Labelled for Verdict {
     const WHAT: &'static str = "verdict";

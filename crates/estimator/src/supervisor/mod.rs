@@ -126,126 +126,103 @@ impl Default for SupervisorConfig {
 impl Settings for SupervisorConfig {
     fn fields(&mut self, visit: &mut dyn FnMut(Field<'_>)) {
         use Rule::{Any, Finite, NonNegative, Positive};
-        let count = |name, doc, rule, c| Field::new(name, doc, rule, Slot::Count(c));
         let f = Field::float;
-        visit(count(
-            "degrade_after",
-            "Consecutive invalid cycles of one input before DEGRADED.",
-            Positive,
-            Count::U16(&mut self.degrade_after),
-        ));
-        visit(count(
+        let c8 = |n, d, r, v| Field::new(n, d, r, Slot::Count(Count::U8(v)));
+        let c16 = |n, d, r, v| Field::new(n, d, r, Slot::Count(Count::U16(v)));
+        let c32 = |n, d, r, v| Field::new(n, d, r, Slot::Count(Count::U32(v)));
+        let d = "Consecutive invalid cycles of one input before DEGRADED.";
+        visit(c16("degrade_after", d, Positive, &mut self.degrade_after));
+        let d = "Consecutive invalid cycles of one input before SAFE_STOP (> degrade_after).";
+        visit(c16(
             "safe_stop_after",
-            "Consecutive invalid cycles of one input before SAFE_STOP (> degrade_after).",
+            d,
             Positive,
-            Count::U16(&mut self.safe_stop_after),
+            &mut self.safe_stop_after,
         ));
-        visit(count(
-            "recover_after",
-            "Consecutive all-valid cycles to leave DEGRADED.",
-            Positive,
-            Count::U16(&mut self.recover_after),
-        ));
-        let ramp = "Assist gain ramp 1 -> 0 in DEGRADED and 0 -> 1 on ramp-in (s).";
-        visit(f(
-            "degraded_ramp_s",
-            ramp,
-            Positive,
-            &mut self.degraded_ramp_s,
-        ));
-        let rising = "Safe-stop ramp of the command to zero while the wearer is supported (s).";
+        let d = "Consecutive all-valid cycles to leave DEGRADED.";
+        visit(c16("recover_after", d, Positive, &mut self.recover_after));
+        let d = "Assist gain ramp 1 -> 0 in DEGRADED and 0 -> 1 on ramp-in (s).";
+        visit(f("degraded_ramp_s", d, Positive, &mut self.degraded_ramp_s));
+        let d = "Safe-stop ramp of the command to zero while the wearer is supported (s).";
         visit(f(
             "safe_stop_ramp_rising_s",
-            rising,
+            d,
             Positive,
             &mut self.safe_stop_ramp_rising_s,
         ));
-        let stat = "Safe-stop ramp seated or standing, and for an e-stop (s).";
+        let d = "Safe-stop ramp seated or standing, and for an e-stop (s).";
         visit(f(
             "safe_stop_ramp_static_s",
-            stat,
+            d,
             Positive,
             &mut self.safe_stop_ramp_static_s,
         ));
-        let support = "|command| at or above which the wearer counts as supported (N m).";
+        let d = "|command| at or above which the wearer counts as supported (N m).";
         visit(f(
             "support_threshold_nm",
-            support,
+            d,
             NonNegative,
             &mut self.support_threshold_nm,
         ));
-        visit(count(
-            "startup_cycles",
-            "Cycles after the first valid sample before assisting.",
-            Any,
-            Count::U32(&mut self.startup_cycles),
-        ));
-        let speed = "Largest plausible joint speed for the angle-change check (rad/s).";
+        let d = "Cycles after the first valid sample before assisting.";
+        visit(c32("startup_cycles", d, Any, &mut self.startup_cycles));
+        let d = "Largest plausible joint speed for the angle-change check (rad/s).";
         visit(f(
             "max_joint_speed_rad_s",
-            speed,
+            d,
             Positive,
             &mut self.max_joint_speed_rad_s,
         ));
-        visit(Field::new(
-            "normal_force_body_weights",
-            "Plausible total insole normal force, in body weights (min, max).",
-            Finite,
-            Slot::Pair(&mut self.normal_force_body_weights),
-        ));
-        let gate = "Innovation gate of the divergence check (rad).";
+        let d = "Plausible total insole normal force, in body weights (min, max).";
+        let v = Slot::Pair(&mut self.normal_force_body_weights);
+        visit(Field::new("normal_force_body_weights", d, Finite, v));
+        let d = "Innovation gate of the divergence check (rad).";
         visit(f(
             "innovation_gate_rad",
-            gate,
+            d,
             Positive,
             &mut self.innovation_gate_rad,
         ));
-        visit(count(
+        let d = "Consecutive updated cycles above the innovation gate that are divergence.";
+        visit(c16(
             "innovation_cycles",
-            "Consecutive updated cycles above the innovation gate that are divergence.",
+            d,
             Positive,
-            Count::U16(&mut self.innovation_cycles),
+            &mut self.innovation_cycles,
         ));
-        let dist = "Largest plausible |z^| (N m).";
+        let d = "Largest plausible |z^| (N m).";
         visit(f(
             "max_disturbance_nm",
-            dist,
+            d,
             Positive,
             &mut self.max_disturbance_nm,
         ));
-        let rate = "Largest plausible |dz^/dt| (N m/s).";
-        let r = &mut self.max_disturbance_rate_nm_s;
-        visit(f("max_disturbance_rate_nm_s", rate, Positive, r));
-        let budget = "Overrun budget of one core call, as measured by the caller (us).";
-        visit(f(
-            "cycle_budget_us",
-            budget,
-            Positive,
-            &mut self.cycle_budget_us,
-        ));
-        visit(count(
-            "overrun_cycles",
-            "Overruns within the last 64 cycles before SAFE_STOP (1..=64).",
-            Positive,
-            Count::U16(&mut self.overrun_cycles),
-        ));
-        visit(count(
+        let d = "Largest plausible |dz^/dt| (N m/s).";
+        let v = &mut self.max_disturbance_rate_nm_s;
+        visit(f("max_disturbance_rate_nm_s", d, Positive, v));
+        let d = "Overrun budget of one core call, as measured by the caller (us).";
+        visit(f("cycle_budget_us", d, Positive, &mut self.cycle_budget_us));
+        let d = "Overruns within the last 64 cycles before SAFE_STOP (1..=64).";
+        visit(c16("overrun_cycles", d, Positive, &mut self.overrun_cycles));
+        let d = "Consecutive healthy cycles the self-check needs after a re-enable.";
+        visit(c16(
             "self_check_cycles",
-            "Consecutive healthy cycles the self-check needs after a re-enable.",
+            d,
             Positive,
-            Count::U16(&mut self.self_check_cycles),
+            &mut self.self_check_cycles,
         ));
-        let drive = "Drive feedback frames are a required input (with the ladder).";
+        let d = "Drive feedback frames are a required input (with the ladder).";
         visit(Field::flag(
             "require_drive_feedback",
-            drive,
+            d,
             &mut self.require_drive_feedback,
         ));
-        visit(count(
+        let d = "Oldest acceptable periodic input frame, in cycles behind its arrival cycle.";
+        visit(c8(
             "max_frame_age_cycles",
-            "Oldest acceptable periodic input frame, in cycles behind its arrival cycle.",
+            d,
             Any,
-            Count::U8(&mut self.max_frame_age_cycles),
+            &mut self.max_frame_age_cycles,
         ));
     }
 
