@@ -264,7 +264,7 @@ CALLS: dict[str, Callable[[dict[str, Any]], Any]] = {
     "Svf.run": lambda o: o["Svf"].run(np.zeros(5)),
     "EstimatorConfig.to_dict": lambda o: o["EstimatorConfig"].to_dict(),
     "Estimator.reset": lambda o: o["Estimator"].reset(),
-    "Estimator.step": lambda o: o["Estimator"].step(0, 1.745, 1.658, 60.0, 40.0, 0.0, 0.0),
+    "Estimator.step": lambda o: o["Estimator"].step(1000, 1.745, 1.658, 60.0, 40.0, 0.0, 0.0),
     "Estimator.run": lambda o: o["Estimator"].run(np.zeros((3, 6))),
     "Estimator.state": lambda o: o["Estimator"].state(),
     "Estimator.covariance": lambda o: o["Estimator"].covariance(),
@@ -286,6 +286,11 @@ CALLS: dict[str, Callable[[dict[str, Any]], Any]] = {
         }, 0)
     ),
     "wire_frame_name": lambda o: _core.wire_frame_name(_core.wire_frames()[0]["id"]),
+    "wire_frame_id": lambda o: _core.wire_frame_id(_core.wire_frames()[0]["name"]),
+    "wire_encode_sample": lambda o: _core.wire_encode_sample([1.745, 1.658, 60, 40, 0, 0], 0),
+    "wire_alive_counter": lambda o: _core.wire_alive_counter(20),
+    "wire_frame_bits_nominal": lambda o: _core.wire_frame_bits_nominal(),
+    "wire_frame_bits_worst_case": lambda o: _core.wire_frame_bits_worst_case(8),
 }
 
 

@@ -29,15 +29,19 @@ pub enum ParamError {
         /// The value that must be larger.
         upper: &'static str,
     },
+    /// The named frequency is not below the Nyquist frequency `1 / (2 dt)` of the step.
+    AboveNyquist(&'static str),
 }
 
 impl ParamError {
     /// The (first) field the error names.
     pub fn name(&self) -> &'static str {
         match *self {
-            Self::NotFinite(n) | Self::NotPositive(n) | Self::Negative(n) | Self::OutOfRange(n) => {
-                n
-            }
+            Self::NotFinite(n)
+            | Self::NotPositive(n)
+            | Self::Negative(n)
+            | Self::OutOfRange(n)
+            | Self::AboveNyquist(n) => n,
             Self::Count { name, .. } => name,
             Self::Order { lower, .. } => lower,
         }
@@ -57,6 +61,11 @@ impl fmt::Display for ParamError {
             Self::Order { lower, upper } => {
                 write!(f, "parameter `{lower}` must be less than `{upper}`")
             }
+            Self::AboveNyquist(n) => write!(
+                f,
+                "parameter `{n}` must be below the Nyquist frequency 1 / (2 dt) of the sample \
+                 rate: lower it, or check dt (a time in ms read as s gives a 1000 times lower rate)"
+            ),
         }
     }
 }

@@ -107,7 +107,7 @@ fn shaping_and_node_limits_are_checked_by_the_core() {
 #[test]
 fn estimator_config_is_checked_by_the_core() {
     let nyquist = with(|c: &mut EstimatorConfig| c.cutoff_hz = 600.0);
-    let e = ParamError::OutOfRange("cutoff_hz");
+    let e = ParamError::AboveNyquist("cutoff_hz");
     assert_eq!(Estimator::new(nyquist).err(), Some(e));
     let noise = with(|c: &mut EstimatorConfig| c.observer.measurement_noise = [100.0, 0.0]);
     let e = ParamError::NotPositive("measurement_noise");

@@ -5,7 +5,7 @@
 //! import instead of turning into another exception later.
 
 use orthosis_estimator::settings::LabelError;
-use orthosis_estimator::ParamError;
+use orthosis_estimator::{ParamError, StepError};
 use pyo3::prelude::*;
 
 macro_rules! imported {
@@ -26,7 +26,8 @@ imported!(
     ShapeError,
     NumericalError,
     ConfigError,
-    FrameError
+    FrameError,
+    SampleTimeError,
 );
 
 /// The one conversion of a core error type into its Python exception.
@@ -49,6 +50,13 @@ impl IntoPyErr for LabelError<'_> {
     }
 }
 
+/// A sample time the estimator refuses: `SampleTimeError`.
+impl IntoPyErr for StepError {
+    fn into_py_err(self) -> PyErr {
+        SampleTimeError::new_err(self.to_string())
+    }
+}
+
 /// `e.into_py_err()`, for `map_err`.
 pub fn py_err<E: IntoPyErr>(e: E) -> PyErr {
     e.into_py_err()
@@ -65,6 +73,7 @@ pub fn error(_py: Python<'_>, kind: &str, msg: impl Into<String>) -> PyErr {
         "ShapeError" => ShapeError::new_err(msg),
         "NumericalError" => NumericalError::new_err(msg),
         "ConfigError" => ConfigError::new_err(msg),
+        "SampleTimeError" => SampleTimeError::new_err(msg),
         other => pyo3::exceptions::PyRuntimeError::new_err(format!(
             "internal: no exception class `{other}` in orthosis.errors ({msg})"
         )),
