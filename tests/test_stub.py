@@ -272,6 +272,8 @@ CALLS: dict[str, Callable[[dict[str, Any]], Any]] = {
     "NodeConfig.to_dict": lambda o: o["NodeConfig"].to_dict(),
     "NodeCore.cycle": lambda o: o["NodeCore"].cycle(1, []),
     "NodeCore.verdict_counts": lambda o: o["NodeCore"].verdict_counts(),
+    "NodeCore.sync_frame": lambda o: o["NodeCore"].sync_frame(),
+    "NodeCore.sample_counts": lambda o: o["NodeCore"].sample_counts(),
     "E2eState.reset": lambda o: o["E2eState"].reset(),
     "E2eState.check": lambda o: o["E2eState"].check(0x010, DATA),
     "wire_crc8": lambda o: _core.wire_crc8(b"123456789"),

@@ -8,8 +8,9 @@ reader follows them, because it makes the node's calls and computes nothing of i
 
 Cycles
     A log that holds the node's own commands (``KneeTorqueCommand``, as ``orthosis node --log``
-    and ``python -m hil run --log`` write) is cut at each command: the input frames before it are
-    that cycle's, as the node received them. A log of the sensors alone is cut every ``dt`` (the
+    and ``python -m hil run --log`` write) is cut at each command: the node sends each cycle's
+    SYNC (its previous command) first, so the input frames after a command are that cycle's, as
+    the node received them. A log of the sensors alone is cut every ``dt`` (the
     estimator's step) from its first frame's timestamp.
 Protocol version
     The ``EstimatorStatus`` frames in the log carry the node's wire protocol version; a log with
@@ -69,6 +70,7 @@ def cycles_of_log(path: Path, dt_s: float) -> Iterator[list[tuple[int, bytes]]]:
     status = wire.frame_id("EstimatorStatus")
     outputs = {command, status}
     pending: list[tuple[int, bytes]] = []
+    seen_command = False
     by_command: bool | None = None
     t0: float | None = None
     n = 0
@@ -104,9 +106,13 @@ def cycles_of_log(path: Path, dt_s: float) -> Iterator[list[tuple[int, bytes]]]:
                 )
             continue
         if by_command:
+            # The node sends each cycle's SYNC (its previous command) first: a command frame
+            # starts a cycle, and the frames after it are that cycle's.
             if can_id == command:
-                yield pending
+                if seen_command:
+                    yield pending
                 pending = []
+                seen_command = True
             elif can_id not in outputs:
                 pending.append((can_id, data))
             continue
