@@ -5,7 +5,7 @@ drive, python-can's virtual bus, the estimator node around :class:`orthosis.Node
 faults of its vocabulary (:mod:`hil.faults`, the ``--fault`` specs of ``python -m hil run``), or,
 where a test scripts frames that no fault says, with its own edit of a cycle's frames. Each test
 asserts the verdicts, the exact state transitions and reaction times of the ladder
-(supervisor.rs: DEGRADED after 4 invalid cycles, SAFE_STOP after 10, 1 ms per cycle), and that a
+(supervisor/: DEGRADED after 4 invalid cycles, SAFE_STOP after 10, 1 ms per cycle), and that a
 rejected frame changes nothing (the estimates equal those of a run without that frame).
 
 The plant node sends DriveFeedback, JointEncoder and Insole in every cycle, in that order: a

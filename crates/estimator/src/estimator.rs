@@ -173,7 +173,7 @@ impl Settings for EstimatorConfig {
     fn check(&self) -> Result<(), ParamError> {
         // The SVF's cut-off below the Nyquist frequency, a step of whole microseconds.
         if self.cutoff_hz * self.dt >= 0.5 {
-            return Err(ParamError::OutOfRange("cutoff_hz"));
+            return Err(ParamError::AboveNyquist("cutoff_hz"));
         }
         if !(1.0..=1e9).contains(&libm::round(self.dt * 1e6)) {
             return Err(ParamError::OutOfRange("dt"));
