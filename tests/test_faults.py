@@ -461,13 +461,13 @@ def test_one_encoder_fault_makes_the_angles_invalid_and_stops_after_10_ms() -> N
 
 @pytest.mark.parametrize("value", [float("nan"), float("inf"), -float("inf")])
 def test_nan_cannot_be_put_on_the_wire(value: float) -> None:
-    encoder = {"AnkleAngle": value, "KneeFlexion": 1.0, "AnkleEncoderFault": 0}
-    with pytest.raises(orthosis.FrameError, match="not finite"):
-        _core.wire_encode("JointEncoder", {**encoder, "KneeEncoderFault": 0}, 0)
-    insole = {"ToeNormalForce": value, "HeelNormalForce": 0.0, "ToeShearForce": 0.0}
-    with pytest.raises(orthosis.FrameError, match="not finite"):
-        _core.wire_encode("Insole", {**insole, "HeelShearForce": 0.0, "InsoleFault": 0}, 0)
-    # Nor through a fault: the grammar takes numbers only.
+    # The sample encoder refuses a non-finite angle or force ...
+    for k in (0, 2):
+        sample = [1.6, 1.0, 300.0, 300.0, 0.0, 0.0]
+        sample[k] = value
+        with pytest.raises(orthosis.FrameError, match="not finite"):
+            wire.sample_frames(sample, 0)
+    # ... and the fault grammar takes numbers only.
     with pytest.raises(orthosis.ConfigError):
         parse_fault(f"set=AnkleAngle={value}:encoder@1s")
 

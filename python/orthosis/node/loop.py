@@ -47,8 +47,8 @@ MAX_DRAIN = 32
 def drive_feedback_required(config: _core.NodeConfig) -> bool:
     """Whether a node with this configuration waits for ``DriveFeedback`` in every cycle.
 
-    Read from the configuration itself, never assumed: a node without a drive
-    (``require_drive_feedback=False``) must not wait for a frame that never comes.
+    Read from the configuration (``NodeConfig.require_drive_feedback``), never assumed: a node
+    without a drive (``require_drive_feedback=False``) must not wait for a frame that never comes.
 
     Parameters
     ----------
@@ -58,17 +58,8 @@ def drive_feedback_required(config: _core.NodeConfig) -> bool:
     Returns
     -------
     bool
-
-    Raises
-    ------
-    orthosis.errors.ConfigError
-        If the configuration does not say.
     """
-    # TODO(config branch): read the binding's getter NodeConfig.require_drive_feedback.
-    values = config.to_dict()
-    if "require_drive_feedback" not in values:
-        raise ConfigError("node: the NodeConfig does not say whether it requires DriveFeedback")
-    return bool(values["require_drive_feedback"])
+    return bool(config.require_drive_feedback)
 
 
 class EstimatorNode:
