@@ -22,12 +22,24 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from callgrind import CallgrindError, build_harness, count_instructions, valgrind_version
+from callgrind import (
+    PERIOD,
+    STEPS,
+    CallgrindError,
+    build_harness,
+    count_instructions,
+    valgrind_version,
+)
 
 ROOT = Path(__file__).resolve().parents[1]
 BUDGET_FILE = ROOT / "benchmarks" / "budget.json"
-#: Targets under the gate: the bundle step and the node's full per-cycle call.
-TARGETS = ("bundle", "node_cycle")
+#: Targets under the gate: the bundle step, the node's full per-cycle call, and the node's worst
+#: cycle (9 samples stepped at once after a delay, with the 8 waiting cycles before it: one step
+#: of ``node_catchup`` is such a group of 9 cycles).
+TARGETS = ("bundle", "node_cycle", "node_catchup")
+#: Step counts per target where they differ from the default (whole periods of the trajectory:
+#: a ``node_catchup`` step is 9 cycles).
+TARGET_STEPS = {"node_catchup": (PERIOD // 9, PERIOD)}
 #: Budget = measured count x HEADROOM.
 HEADROOM = 1.2
 #: A count this far below its budget's measurement means the budget should be lowered.
@@ -104,7 +116,10 @@ def main(argv: list[str] | None = None) -> int:
     try:
         print(valgrind_version())
         binary = build_harness(locked=os.environ.get("CI", "") in ("true", "1", "yes"))
-        counts = {t: count_instructions(t, binary=binary) for t in TARGETS}
+        counts = {
+            t: count_instructions(t, steps=TARGET_STEPS.get(t, STEPS), binary=binary)
+            for t in TARGETS
+        }
     except (CallgrindError, OSError) as e:
         print(f"gate: {e}", file=sys.stderr)
         print("0 passed, 1 failed")

@@ -36,8 +36,15 @@ from typing import Any
 
 import numpy as np
 
-from callgrind import BENCH_BIN, CallgrindError, build_harness, count_instructions, valgrind_version
-from gate import cpu_model
+from callgrind import (
+    BENCH_BIN,
+    STEPS,
+    CallgrindError,
+    build_harness,
+    count_instructions,
+    valgrind_version,
+)
+from gate import TARGET_STEPS, cpu_model
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "benchmarks"))
@@ -520,6 +527,7 @@ def write_markdown(r: dict[str, Any], path: Path) -> None:
         "svf_id": "SVF (2 channels) + ID",
         "grf": "GRF",
         "node_cycle": "node per-cycle call (decode, check, estimate, encode)",
+        "node_catchup": "node worst case: 9 cycles, the last stepping 9 samples (H = 8)",
     }
     lines += [
         "",
@@ -735,9 +743,10 @@ def main(argv: list[str] | None = None) -> int:
     )
 
     instructions: dict[str, float] = {}
-    for target in ("bundle", "ekf", "svf_id", "grf", "node_cycle"):
+    for target in ("bundle", "ekf", "svf_id", "grf", "node_cycle", "node_catchup"):
         try:
-            instructions[target] = count_instructions(target).per_step
+            steps = TARGET_STEPS.get(target, STEPS)
+            instructions[target] = count_instructions(target, steps=steps).per_step
         except CallgrindError as e:
             print(f"callgrind: {e}", file=sys.stderr)
             return 1

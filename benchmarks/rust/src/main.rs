@@ -5,7 +5,7 @@
 //! orthosis-bench count --target NAME --steps N                 N untimed steps (for callgrind)
 //! orthosis-bench golden                                        the golden lines (tests/golden.rs)
 //! ```
-//! Targets: `bundle`, `ekf`, `svf_id`, `grf`, `node_cycle` (see `targets.rs`).
+//! Targets: `bundle`, `ekf`, `svf_id`, `grf`, `node_cycle`, `node_catchup` (see `targets.rs`).
 //!
 //! Allocations are counted by this binary's global allocator while a unit's timed loop runs.
 
@@ -16,7 +16,9 @@ use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::time::Instant;
 
 use orthosis_bench::stats::Summary;
-use orthosis_bench::targets::{BundleUnit, EkfUnit, GrfUnit, Inputs, NodeUnit, SvfIdUnit, Unit};
+use orthosis_bench::targets::{
+    BundleUnit, EkfUnit, GrfUnit, Inputs, NodeCatchUpUnit, NodeUnit, SvfIdUnit, Unit,
+};
 use orthosis_bench::timer::{ticks, Clock};
 use orthosis_bench::trajectory::TrajectoryOptions;
 use orthosis_bench::{cpu_model, golden, json_f64, json_string};
@@ -184,8 +186,15 @@ fn time_all(args: &Args) -> Result<(), String> {
         time_unit(&mut BundleUnit::new(inputs.clone()), &clock, warmup, steps),
         time_unit(&mut EkfUnit::new(inputs.clone()), &clock, warmup, steps),
         time_unit(&mut SvfIdUnit::new(inputs.clone()), &clock, warmup, steps),
-        time_unit(&mut GrfUnit::new(inputs), &clock, warmup, steps),
+        time_unit(&mut GrfUnit::new(inputs.clone()), &clock, warmup, steps),
         time_unit(&mut node, &clock, warmup, steps),
+        // One step is a group of 9 cycles ending in the worst cycle (9 samples stepped).
+        time_unit(
+            &mut NodeCatchUpUnit::new(inputs),
+            &clock,
+            warmup / NodeCatchUpUnit::GROUP,
+            steps / NodeCatchUpUnit::GROUP,
+        ),
     ];
     // The node must have run its normal path: every frame accepted, assisting, no fault.
     let out = node.cycle_output(warmup + 2 * steps);
@@ -249,6 +258,7 @@ fn count(args: &Args) -> Result<(), String> {
         "svf_id" => count_unit(SvfIdUnit::new(inputs), steps),
         "grf" => count_unit(GrfUnit::new(inputs), steps),
         "node_cycle" => count_unit(NodeUnit::new(inputs), steps),
+        "node_catchup" => count_unit(NodeCatchUpUnit::new(inputs), steps),
         other => return Err(format!("unknown target {other}")),
     };
     println!("{} steps of {}: checksum {acc:?}", steps, args.target);

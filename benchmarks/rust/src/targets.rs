@@ -363,3 +363,90 @@ impl Unit for NodeUnit {
         out.command_nm
     }
 }
+
+/// The node's worst cycle: the delay horizon at its largest
+/// ([`orthosis_estimator::node::MAX_DELAY_HORIZON_CYCLES`], 8) and every sensor reading of 9
+/// samples arriving in one cycle, which then steps all 9 (the catch-up after a delay burst,
+/// [`orthosis_estimator::node::MAX_STEPS_PER_CYCLE`]). One step of this unit is such a group of
+/// 9 cycles: 8 cycles in which only the drive's frame comes (the samples wait) and the cycle that
+/// steps the 9 samples; its cost bounds the worst cycle from above.
+pub struct NodeCatchUpUnit {
+    frames: Vec<[[u8; FRAME_LEN]; 3]>,
+    node: Node,
+    verdicts: [Verdict; 19],
+}
+
+impl NodeCatchUpUnit {
+    /// Cycles per step: the samples of a group are stepped together in its last cycle.
+    pub const GROUP: usize = orthosis_estimator::node::MAX_STEPS_PER_CYCLE;
+
+    /// The node with the largest horizon over `inputs` (the period, 4500 samples, is a multiple
+    /// of both 9 and 15: the groups and the counters stay aligned across repetitions).
+    pub fn new(inputs: Inputs) -> Self {
+        let frames = NodeUnit::new(inputs).frames;
+        let cfg = NodeConfig {
+            delay_horizon_cycles: orthosis_estimator::node::MAX_DELAY_HORIZON_CYCLES,
+            ..NodeConfig::default()
+        };
+        let node = Node::new(cfg)
+            .unwrap_or_else(|e| panic!("the catch-up node configuration is valid: {e}"));
+        Self {
+            frames,
+            node,
+            verdicts: [Verdict::Accepted; 19],
+        }
+    }
+
+    /// The node (to inspect its state after a run).
+    pub fn node(&self) -> &Node {
+        &self.node
+    }
+}
+
+impl Unit for NodeCatchUpUnit {
+    type Input = usize;
+    const NAME: &'static str = "node_catchup";
+    #[inline(always)]
+    fn input(&self, k: usize) -> usize {
+        k
+    }
+    #[inline(always)]
+    fn run(&mut self, k: &usize) -> f64 {
+        let k = *black_box(k);
+        let period = self.frames.len();
+        let first = k * Self::GROUP;
+        let mut acc = 0.0;
+        for j in 0..Self::GROUP {
+            let c = first + j;
+            let drive = &self.frames[c % period][2];
+            let mut rx = [RxFrame {
+                id: u32::from(DriveFeedback::ID),
+                data: drive,
+            }; 19];
+            let mut n = 1;
+            if j + 1 == Self::GROUP {
+                for s in first..=c {
+                    let [enc, ins, _] = &self.frames[s % period];
+                    rx[n] = RxFrame {
+                        id: u32::from(JointEncoder::ID),
+                        data: enc,
+                    };
+                    rx[n + 1] = RxFrame {
+                        id: u32::from(Insole::ID),
+                        data: ins,
+                    };
+                    n += 2;
+                }
+            }
+            let out = black_box(self.node.cycle(
+                c as u64,
+                &rx[..n],
+                &mut self.verdicts[..n],
+                50.0,
+                false,
+            ));
+            acc += out.command_nm;
+        }
+        acc
+    }
+}

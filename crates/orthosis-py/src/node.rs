@@ -38,6 +38,10 @@ fn repr(x: &Bound<'_, PyAny>) -> String {
     }
 }
 
+/// One stepped sample as Python sees it: (sample, complete, (ankle, knee, insole) valid,
+/// [ID, GRF, OBS] knee torque (N m), (id_valid, grf_valid, obs_valid)).
+type SteppedRow = (u64, bool, (bool, bool, bool), [f64; 3], (bool, bool, bool));
+
 /// The result of one `NodeCore.cycle` call.
 #[pyclass(
     name = "CycleResult",
@@ -50,7 +54,7 @@ pub struct PyCycleResult {
     verdicts: Vec<u16>,
     command_id: u16,
     call_ns: u64,
-    stepped: Vec<(u64, bool, (bool, bool, bool), [f64; 3], (bool, bool, bool))>,
+    stepped: Vec<SteppedRow>,
 }
 
 #[pymethods]
@@ -81,7 +85,7 @@ impl PyCycleResult {
     /// (id_valid, grf_valid, obs_valid))``; `complete`: every reading arrived within the
     /// horizon.
     #[getter]
-    fn stepped(&self) -> Vec<(u64, bool, (bool, bool, bool), [f64; 3], (bool, bool, bool))> {
+    fn stepped(&self) -> Vec<SteppedRow> {
         self.stepped.clone()
     }
     /// Duration of the core call `Node::cycle` itself (ns), measured in Rust.
