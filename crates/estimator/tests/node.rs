@@ -811,3 +811,43 @@ proptest! {
         prop_assert_eq!(total, fed);
     }
 }
+
+#[test]
+fn a_run_of_lost_samples_degrades_even_when_the_next_good_one_is_stepped_in_its_cycle() {
+    // The encoder is silent for exactly `degrade_after` cycles: its lost samples leave the
+    // horizon one per cycle, and the last one is stepped together with the complete samples that
+    // waited behind it. The run of 4 must still degrade; 3 must not.
+    let cfg = moving_config();
+    let h = u64::from(cfg.delay_horizon_cycles);
+    let deg = u64::from(cfg.supervisor.degrade_after);
+    for silent in [deg - 1, deg] {
+        let mut node = Node::new(cfg).unwrap();
+        let mut degraded = None;
+        for n in 0..700u64 {
+            let f = moving_frames(n);
+            let mut rx = vec![
+                RxFrame {
+                    id: u32::from(INSOLE_ID),
+                    data: &f[1],
+                },
+                RxFrame {
+                    id: u32::from(DRIVE_FEEDBACK_ID),
+                    data: &f[2],
+                },
+            ];
+            if !(500..500 + silent).contains(&n) {
+                rx.push(RxFrame {
+                    id: u32::from(JOINT_ENCODER_ID),
+                    data: &f[0],
+                });
+            }
+            let mut v = vec![Verdict::Overflow; rx.len()];
+            let out = node.cycle(n, &rx, &mut v, 5.0, false);
+            if degraded.is_none() && out.state == EstimatorState::Degraded {
+                degraded = Some(n);
+            }
+        }
+        let want = (silent >= deg).then_some(500 + deg - 1 + h);
+        assert_eq!(degraded, want, "{silent} silent cycles");
+    }
+}

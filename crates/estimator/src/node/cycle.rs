@@ -105,6 +105,11 @@ impl Node {
                 insole: false,
             },
             held_source_nm: 0.0,
+            peak: (
+                InputHealth::default(),
+                InputHealth::default(),
+                InputHealth::default(),
+            ),
         })
     }
 
@@ -191,6 +196,11 @@ impl Node {
         // Step every sample that is complete, or leaves the delay horizon, in sample order.
         let horizon = u64::from(self.cfg.delay_horizon_cycles);
         self.stepped.clear();
+        self.peak = (
+            self.health.encoder,
+            self.health.insole,
+            self.health.estimate,
+        );
         let mut divergence = false;
         let mut newest: Option<Step> = None;
         for _ in 0..MAX_STEPS_PER_CYCLE {
@@ -240,7 +250,12 @@ impl Node {
         h.overrun = last_call_us.is_nan() || last_call_us > self.cfg.supervisor.cycle_budget_us;
         h.started = self.estimator.started();
         h.calibrating = self.estimator.calibrating();
-        let health = *h;
+        // The supervisor judges the cycle by the longest run of bad samples it saw: a cycle that
+        // steps a run of lost samples and then the first good one must not hide the run.
+        let mut health = *h;
+        health.encoder = self.peak.0;
+        health.insole = self.peak.1;
+        health.estimate = self.peak.2;
         if let Some(id) = p.re_enable {
             // acknowledged in the status frame once the self-check has passed
             self.re_enable_pending = id;
@@ -439,6 +454,13 @@ impl Node {
         };
         self.health.encoder.record(enc_cause);
         self.health.insole.record(ins_cause);
+        let worst = |peak: &mut InputHealth, now: InputHealth| {
+            if now.bad_cycles > peak.bad_cycles {
+                *peak = now;
+            }
+        };
+        worst(&mut self.peak.0, self.health.encoder);
+        worst(&mut self.peak.1, self.health.insole);
         let (source_nm, source_valid) = self.source_of(&est);
         // The command never follows an invalid estimate (settling after a lost input): such
         // samples count toward DEGRADED like an invalid input.
@@ -447,6 +469,9 @@ impl Node {
         } else {
             Some(InputCause::Invalid)
         });
+        if self.health.estimate.bad_cycles > self.peak.2.bad_cycles {
+            self.peak.2 = self.health.estimate;
+        }
 
         // Divergence gates (docs/design.md section 8), in sample time.
         if est.obs_updated {

@@ -29,7 +29,7 @@ pub use config::{AssistSource, NodeConfig};
 pub use samples::{SampleCounts, SteppedSample, MAX_DELAY_HORIZON_CYCLES, MAX_STEPS_PER_CYCLE};
 
 use crate::estimator::{Estimates, Estimator, InputValidity};
-use crate::supervisor::{CycleHealth, Shaper, Supervisor};
+use crate::supervisor::{CycleHealth, InputHealth, Shaper, Supervisor};
 use crate::wire::{
     AliveCounter, CommandMode, E2eState, EstimatorState, FaultCode, Insole, JointEncoder, FRAME_LEN,
 };
@@ -218,4 +218,7 @@ pub struct Node {
     last_inputs: InputValidity,
     /// The source torque of the last fresh sample, which a held command follows.
     held_source_nm: f64,
+    /// The longest runs of bad samples (encoder, insole, source estimate) within this cycle's
+    /// steps: what the supervisor judges.
+    peak: (InputHealth, InputHealth, InputHealth),
 }
