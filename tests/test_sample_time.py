@@ -20,11 +20,11 @@ import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from hil.faults import parse_fault  # noqa: E402
-from hil.runner import RigConfig, RunResult, run  # noqa: E402
+from hil.faults import parse_fault
+from hil.runner import RigConfig, RunResult, run
 
-import orthosis  # noqa: E402
-from orthosis import _core  # noqa: E402
+import orthosis
+from orthosis import _core
 
 pytestmark = pytest.mark.hil
 
