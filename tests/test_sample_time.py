@@ -1,6 +1,8 @@
-"""Sample time, not arrival time (issue 11): a late or reordered frame inside the delay horizon
-changes no estimate and raises no fault; beyond it the sample is lost, and the ladder counts
-lost samples, H cycles later than at arrival time.
+"""Sample time, not arrival time (issue 11).
+
+A late or reordered frame inside the delay horizon changes no estimate and raises no fault;
+beyond it the sample is lost, and the ladder counts lost samples, H cycles later than at arrival
+time.
 
 Lockstep runs of the soft-HIL rig (``hil.runner``) on ``cop-step``: the node sends each cycle's
 SYNC first, the plant's sensors sample on it and echo its counter, and the node steps each sample
