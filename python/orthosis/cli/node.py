@@ -4,13 +4,16 @@
 [--assist A] [--source OBS] [--cycles N | --duration S] [--log FILE] [--json]``
 
 The node opens ``can.Bus(interface=I, channel=C, ...)`` (``socketcan`` on a device, ``virtual``
-inside one process, any python-can interface), runs its 1 kHz loop on the wall clock
-(:class:`orthosis.node.WallClock`), its sample instants following the arrival of the input frames
-(it waits for the first one; ``--no-sync`` starts the cycles at once), and stops after
-``--cycles`` / ``--duration`` or on Ctrl-C. The estimators' model comes from a scenario file's
-``estimator`` section (default: the paper's Table 1 "Ref." body, scenario ``noise``). At the end
-it prints a summary (cycles, deadline misses, frames, core-call percentiles), as JSON with
-``--json``.
+inside one process, any python-can interface) and runs its 1 kHz loop on the wall clock
+(:class:`orthosis.node.WallClock`) as the bus's time master: at every sample instant it sends the
+SYNC (its command frame), the sensors sample on it and echo its counter (docs/design.md section
+3a). ``--sync`` instead follows the arrival phase of the input frames (for sensors that do not
+sample on the SYNC). It stops after ``--cycles`` / ``--duration`` or on Ctrl-C. The estimators'
+model comes from a scenario file's ``estimator`` section (default: the paper's Table 1 "Ref."
+body, scenario ``noise``). It says on stderr what it listens on and which frames it waits for,
+and when each input starts and stops arriving; at the end it prints a summary (cycles, deadline
+misses, frames, core-call percentiles, the states and the fault codes), as JSON with ``--json``.
+An interface that does not exist on this machine is one line and exit status 2.
 
 The command is in :data:`orthosis.cli.COMMANDS` (this module is one entry of that explicit list).
 """
@@ -113,11 +116,18 @@ def configure(p: argparse.ArgumentParser) -> None:
         "waits for a time slice on a busy machine",
     )
     p.add_argument(
+        "--sync",
+        dest="sync",
+        action="store_true",
+        default=False,
+        help="follow the input frames' arrival phase (wait for the first frame) instead of "
+        "being the bus's time master (sensors that do not sample on the SYNC)",
+    )
+    p.add_argument(
         "--no-sync",
         dest="sync",
         action="store_false",
-        help="run the cycles from the node's start instead of following the input frames' "
-        "arrival (default: wait for the first frame, then follow the bus)",
+        help="be the bus's time master: run the cycles from the node's start (the default)",
     )
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
 
@@ -158,27 +168,41 @@ def run(args: argparse.Namespace) -> int:
         bus_kwargs["bitrate"] = args.bitrate
     try:
         bus = can.Bus(**bus_kwargs)
-    except (can.CanError, ValueError, ImportError) as exc:
-        raise UsageError(f"cannot open the bus {bus_kwargs}: {exc}") from exc
+    except (can.CanError, ValueError, ImportError, OSError) as exc:
+        reason = str(exc).strip() or type(exc).__name__
+        if isinstance(exc, OSError) and exc.errno == 97:
+            reason = "this machine has no such CAN interface (address family not supported)"
+        raise UsageError(
+            f"cannot open the CAN bus: interface {args.interface!r}, channel {args.channel!r}: "
+            f"{reason}"
+        ) from None
     frame_log = FrameLog(args.log) if args.log is not None else None
     stop = threading.Event()
     guard = DEFAULT_CLOSE_GUARD_US if args.close_guard_us is None else args.close_guard_us
+    watch = InputWatch(config)
     try:
         node = EstimatorNode(
             bus,
             _core.NodeCore(config),
             clock=WallClock(round(scenario.dt_s * 1e6)),
-            listeners=[frame_log] if frame_log is not None else [],
+            listeners=[watch, *([frame_log] if frame_log is not None else [])],
             close_guard_us=guard,
             channel=str(args.channel),
             sync=args.sync,
             keep_history=False,
         )
+        names = ", ".join(sorted(watch.names[i] for i in node.input_ids))
+        sys.stderr.write(
+            f"node: interface {args.interface}, channel {args.channel}; sends the SYNC "
+            f"(KneeTorqueCommand) every {scenario.dt_s * 1e3:g} ms and waits for {names}\n"
+        )
+        watch.start()
         try:
             node.run(cycles=cycles, stop=stop, realtime=args.realtime)
         except KeyboardInterrupt:
             log.info("interrupted after %d cycles", node.cycles_run)
     finally:
+        watch.stop()
         if frame_log is not None:
             frame_log.stop()
         bus.shutdown()
@@ -187,13 +211,74 @@ def run(args: argparse.Namespace) -> int:
         sys.stdout.write(json.dumps(summary, indent=2) + "\n")
     else:
         c = summary["cycle_call_us"]
+        states = ", ".join(f"{k} {v}" for k, v in summary["states"].items()) or "none"
+        faults = ", ".join(summary["faults_raised"]) or "none"
         sys.stdout.write(
             f"node: {summary['cycles']} cycles, {summary['deadline_misses']} deadline misses, "
             f"received {summary['frames']['received']} frames (rejected "
             f"{summary['frames']['rejected']}), sent {summary['frames']['sent']}; core call "
             f"p50 {c['p50']:.1f} us, p99.9 {c['p999']:.1f} us, max {c['max']:.1f} us\n"
+            f"node: states (cycles): {states}; faults raised: {faults}\n"
         )
     return 0
+
+
+class InputWatch:
+    """Says on stderr when each input frame starts and stops arriving (a listener of the node).
+
+    Parameters
+    ----------
+    config : orthosis.NodeConfig
+        The node's configuration (which inputs it waits for).
+    quiet_s : float
+        An input that has sent nothing for this long has stopped, s.
+    """
+
+    def __init__(self, config: Any, quiet_s: float = 0.1) -> None:
+        import time
+
+        from orthosis import wire
+
+        self._time = time.monotonic
+        self.names = {wire.frame_id(n): n for n in ("JointEncoder", "Insole", "DriveFeedback")}
+        self.quiet_s = float(quiet_s)
+        self.last: dict[int, float] = {}
+        self.arriving: set[int] = set()
+        self._lock = threading.Lock()
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._loop, name="input-watch", daemon=True)
+
+    def on_message_received(self, msg: Any) -> None:
+        """Note an input frame (the node passes every frame received and sent)."""
+        can_id = int(msg.arbitration_id)
+        if not getattr(msg, "is_rx", True) or can_id not in self.names:
+            return
+        now = self._time()
+        with self._lock:
+            self.last[can_id] = now
+            if can_id not in self.arriving:
+                self.arriving.add(can_id)
+                sys.stderr.write(f"node: {self.names[can_id]} frames arriving\n")
+
+    def _loop(self) -> None:
+        while not self._stop.wait(self.quiet_s / 2):
+            now = self._time()
+            with self._lock:
+                for can_id in sorted(self.arriving):
+                    if now - self.last[can_id] > self.quiet_s:
+                        self.arriving.discard(can_id)
+                        name, quiet_ms = self.names[can_id], self.quiet_s * 1e3
+                        sys.stderr.write(f"node: {name} frames stopped ({quiet_ms:g} ms without)\n")
+
+    def start(self) -> None:
+        """Start watching for silence."""
+        self._thread.start()
+
+    def stop(self) -> None:
+        """Stop watching."""
+        self._stop.set()
+        if self._thread.is_alive():
+            self._thread.join(timeout=1.0)
 
 
 def _summary(node: Any) -> dict[str, Any]:
@@ -211,6 +296,7 @@ def _summary(node: Any) -> dict[str, Any]:
         "realtime": node.realtime,
         "resyncs": node.resyncs,
         "states": dict(node.state_counts),
+        "faults_raised": list(node.faults_raised),
     }
 
 

@@ -162,6 +162,8 @@ class EstimatorNode:
         self.max_consecutive_misses = 0
         self._miss_run = 0
         self.state_counts: dict[str, int] = {}
+        #: Fault codes the core reported, in the order they first came (NONE left out).
+        self.faults_raised: list[str] = []
         self.call_stats = DurationHistogram()
         self._last_call_us = 0.0
         self._missed_previous = False
@@ -350,6 +352,9 @@ class EstimatorNode:
         self.call_stats.add(call_us)
         state = res.state if res is not None else "CORE_ERROR"
         self.state_counts[state] = self.state_counts.get(state, 0) + 1
+        fault = res.fault if res is not None else "CORE_ERROR"
+        if fault != "NONE" and fault not in self.faults_raised:
+            self.faults_raised.append(fault)
         self.frames_received += len(frames)
         self.frames_rejected += rejected
         if self.keep_history:
