@@ -851,3 +851,42 @@ fn a_run_of_lost_samples_degrades_even_when_the_next_good_one_is_stepped_in_its_
         assert_eq!(degraded, want, "{silent} silent cycles");
     }
 }
+
+#[test]
+fn the_readings_of_a_late_sync_are_late_and_its_sample_does_not_hold_the_others_up() {
+    let mut node = Node::new(moving_config()).unwrap();
+    let mut lost_at = None;
+    for n in 0..700u64 {
+        let f = moving_frames(n);
+        let rx = [
+            RxFrame {
+                id: u32::from(JOINT_ENCODER_ID),
+                data: &f[0],
+            },
+            RxFrame {
+                id: u32::from(INSOLE_ID),
+                data: &f[1],
+            },
+            RxFrame {
+                id: u32::from(DRIVE_FEEDBACK_ID),
+                data: &f[2],
+            },
+        ];
+        if n == 500 {
+            node.sync_late();
+        }
+        let mut v = [Verdict::Overflow; 3];
+        let out = node.cycle(n, &rx, &mut v, 5.0, false);
+        if n == 500 {
+            assert_eq!(v, [Verdict::Late, Verdict::Late, Verdict::Accepted]);
+            lost_at = Some(out.samples_stepped);
+        } else {
+            assert_eq!(v, [Verdict::Accepted; 3], "cycle {n}");
+            assert_eq!(out.estimate_age_cycles, 0, "cycle {n}");
+        }
+    }
+    // sample 500 is stepped (lost) in its own cycle, nothing waits for it
+    assert_eq!(lost_at, Some(1));
+    assert_eq!(node.sample_counts().lost, 1);
+    assert_eq!(node.supervisor().state(), EstimatorState::Assist);
+}

@@ -267,14 +267,17 @@ impl PyNodeCore {
 
     /// One cycle. `frames`: list of `(can_id, data)` received for this cycle in arrival order;
     /// `last_call_us`: the previous call's duration (overrun check); `missed_deadline`: the
-    /// previous command went out late. Never raises for bad frames.
-    #[pyo3(signature = (cycle, frames, last_call_us=0.0, missed_deadline=false))]
+    /// previous command went out late; `sync_late`: this cycle's SYNC went out too late after
+    /// the sample instant for its readings to be used (they are LATE, the sample lost). Never
+    /// raises for bad frames.
+    #[pyo3(signature = (cycle, frames, last_call_us=0.0, missed_deadline=false, sync_late=false))]
     fn cycle(
         &mut self,
         cycle: &Bound<'_, PyAny>,
         frames: &Bound<'_, PyAny>,
         last_call_us: f64,
         missed_deadline: bool,
+        sync_late: bool,
     ) -> PyResult<PyCycleResult> {
         let cycle: u64 = cycle.extract().map_err(|_| {
             ParameterError::new_err(format!(
@@ -316,6 +319,9 @@ impl PyNodeCore {
         // The per-cycle core call itself (decode, check, estimate, supervise, shape, encode),
         // timed in Rust: the figure the overrun check and the timing reports use (DESIGN.md
         // section 8), free of the Python-side argument conversion and of the interpreter.
+        if sync_late {
+            self.inner.sync_late();
+        }
         let started = std::time::Instant::now();
         let out = self.inner.cycle(
             cycle,

@@ -66,6 +66,7 @@ impl Node {
             insole_buf: InputBuffer::EMPTY,
             next_sample: 0,
             first_cycle: true,
+            sync_was_late: false,
             stepped: SteppedLog::EMPTY,
             sample_counts: SampleCounts::default(),
             sync_frame,
@@ -117,6 +118,14 @@ impl Node {
     /// sample on. Before the first cycle it is an OFF command at zero.
     pub fn sync_frame(&self) -> [u8; FRAME_LEN] {
         self.sync_frame
+    }
+
+    /// The caller sent the SYNC of the coming cycle too late after its sample instant for the
+    /// sensors' readings to be taken at it (the caller's judgement, e.g. more than a quarter of
+    /// a period): the readings that echo it are LATE and the sample is stepped without them, at
+    /// once. Call before [`Self::cycle`].
+    pub fn sync_late(&mut self) {
+        self.sync_was_late = true;
     }
 
     /// The samples stepped in the last cycle, in sample order.
@@ -171,7 +180,8 @@ impl Node {
             self.first_cycle = false;
             self.next_sample = cycle;
         }
-        self.sync.record(cycle, self.sync_counter);
+        let late = core::mem::take(&mut self.sync_was_late);
+        self.sync.record(cycle, self.sync_counter, late);
         let mut p = Pending::EMPTY;
         for (i, f) in frames.iter().enumerate() {
             let v = if i < MAX_FRAMES_PER_CYCLE {
@@ -210,8 +220,8 @@ impl Node {
             }
             let enc = self.encoder_buf.get(s).is_some();
             let ins = self.insole_buf.get(s).is_some();
-            if !(enc && ins) && cycle - s < horizon {
-                break; // wait for the rest of it
+            if !(enc && ins) && cycle - s < horizon && !self.sync.late(s) {
+                break; // wait for the rest of it (a sample of a late SYNC waits for nothing)
             }
             newest = Some(self.step_sample(s, &mut divergence));
             self.next_sample = s.saturating_add(1);

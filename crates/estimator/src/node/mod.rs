@@ -194,6 +194,8 @@ pub struct Node {
     /// The next sample the estimator steps (`None` before the first cycle).
     next_sample: u64,
     first_cycle: bool,
+    /// The SYNC of the coming cycle went out late ([`Node::sync_late`]).
+    sync_was_late: bool,
     stepped: SteppedLog,
     sample_counts: SampleCounts,
     /// The command frame to send at the start of the next cycle (its SYNC) and its counter.

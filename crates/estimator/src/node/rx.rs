@@ -262,18 +262,24 @@ impl Node {
     /// The sample a sensor reading echoing SYNC `counter` belongs to, received in `cycle`:
     /// WRONG_SEQUENCE when it names no SYNC of the last 15 cycles (not in step with this node),
     /// REPEATED when that sample already has this input's reading (buffered or stepped), LATE
-    /// when the sample has been stepped without it or is older than the delay horizon.
+    /// when the sample has been stepped without it, is older than the delay horizon, or was
+    /// taken on a SYNC the node sent late ([`Node::sync_late`]).
     fn place(
         &self,
         cycle: u64,
         counter: Option<AliveCounter>,
         held: impl Fn(u64) -> bool,
     ) -> Result<u64, Verdict> {
-        let s = counter
+        let (s, late_sync) = counter
             .and_then(|c| self.sync.sample_of(cycle, c))
             .ok_or(Verdict::WrongSequence)?;
         if held(s) {
             return Err(Verdict::Repeated);
+        }
+        if late_sync {
+            // Sampled on a SYNC the node sent late: taken at an unknown time, not at the sample
+            // instant (a second derivative of it would be wrong by hundreds of N m).
+            return Err(Verdict::Late);
         }
         let horizon = u64::from(self.cfg.delay_horizon_cycles);
         if s < self.next_sample || cycle - s > horizon {

@@ -27,34 +27,44 @@ fn index(sample: u64) -> usize {
     (sample % SLOTS as u64) as usize
 }
 
-/// The SYNC counter of each recent sample.
+/// The SYNC counter of each recent sample, and whether that SYNC went out late.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub(super) struct SyncRing {
-    entries: [(u64, u8); SLOTS],
+    entries: [(u64, u8, bool); SLOTS],
 }
 
 impl SyncRing {
     pub(super) const EMPTY: Self = Self {
-        entries: [(u64::MAX, AliveCounter::INVALID); SLOTS],
+        entries: [(u64::MAX, AliveCounter::INVALID, false); SLOTS],
     };
 
-    /// Sample `sample` was (or is being) taken on the SYNC with `counter`.
-    pub(super) fn record(&mut self, sample: u64, counter: AliveCounter) {
+    /// Sample `sample` was (or is being) taken on the SYNC with `counter`; `late`: the caller
+    /// sent that SYNC too late after the sample instant for its readings to be used.
+    pub(super) fn record(&mut self, sample: u64, counter: AliveCounter, late: bool) {
         if let Some(e) = self.entries.get_mut(index(sample)) {
-            *e = (sample, counter.get());
+            *e = (sample, counter.get(), late);
         }
     }
 
     /// The newest sample at or before `cycle` whose SYNC carried `counter` (the last 15 samples;
-    /// `None` if none did: a reading not in step with this node).
-    pub(super) fn sample_of(&self, cycle: u64, counter: AliveCounter) -> Option<u64> {
+    /// `None` if none did: a reading not in step with this node), and whether its SYNC was late.
+    pub(super) fn sample_of(&self, cycle: u64, counter: AliveCounter) -> Option<(u64, bool)> {
         for age in 0..u64::from(AliveCounter::MODULUS) {
             let s = cycle.checked_sub(age)?;
-            if self.entries.get(index(s)) == Some(&(s, counter.get())) {
-                return Some(s);
+            if let Some(&(at, c, late)) = self.entries.get(index(s)) {
+                if at == s && c == counter.get() {
+                    return Some((s, late));
+                }
             }
         }
         None
+    }
+
+    /// The SYNC of `sample` went out late: its readings are not used.
+    pub(super) fn late(&self, sample: u64) -> bool {
+        self.entries
+            .get(index(sample))
+            .is_some_and(|&(at, _, late)| at == sample && late)
     }
 }
 
