@@ -66,6 +66,7 @@ impl Node {
             insole_buf: InputBuffer::EMPTY,
             next_sample: 0,
             first_cycle: true,
+            sync_was_late: false,
             stepped: SteppedLog::EMPTY,
             sample_counts: SampleCounts::default(),
             sync_frame,
@@ -105,6 +106,11 @@ impl Node {
                 insole: false,
             },
             held_source_nm: 0.0,
+            peak: (
+                InputHealth::default(),
+                InputHealth::default(),
+                InputHealth::default(),
+            ),
         })
     }
 
@@ -112,6 +118,14 @@ impl Node {
     /// sample on. Before the first cycle it is an OFF command at zero.
     pub fn sync_frame(&self) -> [u8; FRAME_LEN] {
         self.sync_frame
+    }
+
+    /// The caller sent the SYNC of the coming cycle too late after its sample instant for the
+    /// sensors' readings to be taken at it (the caller's judgement, e.g. more than a quarter of
+    /// a period): the readings that echo it are LATE and the sample is stepped without them, at
+    /// once. Call before [`Self::cycle`].
+    pub fn sync_late(&mut self) {
+        self.sync_was_late = true;
     }
 
     /// The samples stepped in the last cycle, in sample order.
@@ -166,7 +180,8 @@ impl Node {
             self.first_cycle = false;
             self.next_sample = cycle;
         }
-        self.sync.record(cycle, self.sync_counter);
+        let late = core::mem::take(&mut self.sync_was_late);
+        self.sync.record(cycle, self.sync_counter, late);
         let mut p = Pending::EMPTY;
         for (i, f) in frames.iter().enumerate() {
             let v = if i < MAX_FRAMES_PER_CYCLE {
@@ -191,6 +206,11 @@ impl Node {
         // Step every sample that is complete, or leaves the delay horizon, in sample order.
         let horizon = u64::from(self.cfg.delay_horizon_cycles);
         self.stepped.clear();
+        self.peak = (
+            self.health.encoder,
+            self.health.insole,
+            self.health.estimate,
+        );
         let mut divergence = false;
         let mut newest: Option<Step> = None;
         for _ in 0..MAX_STEPS_PER_CYCLE {
@@ -200,8 +220,8 @@ impl Node {
             }
             let enc = self.encoder_buf.get(s).is_some();
             let ins = self.insole_buf.get(s).is_some();
-            if !(enc && ins) && cycle - s < horizon {
-                break; // wait for the rest of it
+            if !(enc && ins) && cycle - s < horizon && !self.sync.late(s) {
+                break; // wait for the rest of it (a sample of a late SYNC waits for nothing)
             }
             newest = Some(self.step_sample(s, &mut divergence));
             self.next_sample = s.saturating_add(1);
@@ -240,7 +260,12 @@ impl Node {
         h.overrun = last_call_us.is_nan() || last_call_us > self.cfg.supervisor.cycle_budget_us;
         h.started = self.estimator.started();
         h.calibrating = self.estimator.calibrating();
-        let health = *h;
+        // The supervisor judges the cycle by the longest run of bad samples it saw: a cycle that
+        // steps a run of lost samples and then the first good one must not hide the run.
+        let mut health = *h;
+        health.encoder = self.peak.0;
+        health.insole = self.peak.1;
+        health.estimate = self.peak.2;
         if let Some(id) = p.re_enable {
             // acknowledged in the status frame once the self-check has passed
             self.re_enable_pending = id;
@@ -439,6 +464,13 @@ impl Node {
         };
         self.health.encoder.record(enc_cause);
         self.health.insole.record(ins_cause);
+        let worst = |peak: &mut InputHealth, now: InputHealth| {
+            if now.bad_cycles > peak.bad_cycles {
+                *peak = now;
+            }
+        };
+        worst(&mut self.peak.0, self.health.encoder);
+        worst(&mut self.peak.1, self.health.insole);
         let (source_nm, source_valid) = self.source_of(&est);
         // The command never follows an invalid estimate (settling after a lost input): such
         // samples count toward DEGRADED like an invalid input.
@@ -447,6 +479,9 @@ impl Node {
         } else {
             Some(InputCause::Invalid)
         });
+        if self.health.estimate.bad_cycles > self.peak.2.bad_cycles {
+            self.peak.2 = self.health.estimate;
+        }
 
         // Divergence gates (docs/design.md section 8), in sample time.
         if est.obs_updated {
