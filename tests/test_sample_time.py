@@ -13,15 +13,10 @@ stepped with all its readings (outside the settling window after a lost one) wit
 
 from __future__ import annotations
 
-import sys
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pytest
-
-sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
-
 from hil.faults import parse_fault
 from hil.runner import RigConfig, RunResult, run
 
