@@ -13,7 +13,8 @@ use orthosis_estimator::grf::InsoleForces;
 use orthosis_estimator::node::{Node, NodeConfig, RxFrame, Verdict};
 use orthosis_estimator::observer::EncoderMeasurement;
 use orthosis_estimator::wire::{
-    AliveCounter, DriveFeedback, DriveState, Insole, JointEncoder, WireFrame, FRAME_LEN,
+    AliveCounter, DriveFeedback, DriveState, Insole, JointEncoder, SampleFrames, WireFrame,
+    FRAME_LEN,
 };
 use orthosis_estimator::{
     Estimator, EstimatorConfig, GrfEstimator, Model, Observer, Sample, Svf, Vector2,
@@ -256,35 +257,19 @@ impl NodeUnit {
             .iter()
             .enumerate()
             .map(|(k, s)| {
-                let counter = AliveCounter::new((k % usize::from(AliveCounter::MODULUS)) as u8)
-                    .unwrap_or(AliveCounter::ZERO);
-                let enc = JointEncoder {
-                    ankle_fault: false,
-                    knee_fault: false,
-                    ankle_angle_rad: s.ankle_angle_rad,
-                    knee_flexion_rad: s.knee_flexion_rad,
-                };
-                let ins = Insole {
-                    fault: false,
-                    toe_normal_n: s.insole.toe_normal_n,
-                    heel_normal_n: s.insole.heel_normal_n,
-                    toe_shear_n: s.insole.toe_shear_n,
-                    heel_shear_n: s.insole.heel_shear_n,
-                };
+                let counter = AliveCounter::nth(k as u64);
+                let [enc, ins] = SampleFrames::new(s)
+                    .encode(counter)
+                    .unwrap_or_else(|e| panic!("sample {k} does not encode: {e:?}"));
                 let drive = DriveFeedback {
                     state: DriveState::Enabled,
                     motor_torque_nm: 0.0,
                     last_command_counter: None,
                 };
-                let data = |r: Result<orthosis_estimator::wire::Encoded, _>| {
-                    r.map(|e| e.data)
-                        .unwrap_or_else(|e| panic!("frame {k} does not encode: {e:?}"))
-                };
-                [
-                    data(enc.encode(counter)),
-                    data(ins.encode(counter)),
-                    data(drive.encode(counter)),
-                ]
+                let drive = drive
+                    .encode(counter)
+                    .unwrap_or_else(|e| panic!("frame {k} does not encode: {e:?}"));
+                [enc.data, ins.data, drive.data]
             })
             .collect();
         let node = Node::new(NodeConfig::default())
