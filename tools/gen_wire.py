@@ -2,16 +2,18 @@
 
 Usage::
 
-    python tools/gen_wire.py            # rewrite crates/estimator/src/wire/frames.rs
-    python tools/gen_wire.py --check    # exit 1 if the committed file is out of date
+    python tools/gen_wire.py            # rewrite what is stale of the two files below
+    python tools/gen_wire.py --check    # exit 1 if either committed file is out of date
 
 The DBC is the wire's one hand-written home. This tool writes, from it, everything of the core
 that is a fact of the contract: the protocol version, the bit rate, the DLC, the CAN IDs, the
 constants of fixed-value signals, one enum per value table (``VAL_TABLE_``, its labels
 included), one struct per frame with its signal descriptions, its encoder and decoder, and the
-dispatch over all frames (``Frame``, ``FRAMES``, ``decode_any``). The output is formatted with
-rustfmt and starts with an ``@generated`` line. ``tests/test_wire.py`` renders it again and
-compares it with the committed file, so ``make test`` fails while the file is stale.
+dispatch over all frames (``Frame``, ``FRAMES``, ``decode_any``), into
+``crates/estimator/src/wire/frames.rs``, formatted with rustfmt and starting with an
+``@generated`` line; and the frames document ``docs/frames.md`` (rendered by
+``tools/gen_frames_doc.py``). ``tests/test_wire.py`` renders both again and compares them with the
+committed files, so ``make test`` fails while either is stale.
 
 How a signal becomes a struct field (the DBC's own facts decide; three signal attributes name
 what a DBC cannot say):
@@ -39,6 +41,7 @@ it cannot map (overlapping signals, a table without its ``VAL_TABLE_``, a range 
 from __future__ import annotations
 
 import argparse
+import importlib.util
 import re
 import shutil
 import subprocess
@@ -46,6 +49,7 @@ import sys
 import textwrap
 from dataclasses import dataclass, field
 from pathlib import Path
+from types import ModuleType
 from typing import Any
 
 import cantools
@@ -389,7 +393,7 @@ def load(dbc_path: Path = DBC) -> Contract:
         db = cantools.database.load_file(str(dbc_path), database_format="dbc", strict=True)
     except cantools.database.errors.Error as e:
         raise DbcError(str(e)) from e
-    if db.dbc is None:
+    if not isinstance(db, cantools.database.can.Database) or db.dbc is None:
         raise DbcError("not a DBC database")
     attrs = db.dbc.attributes
     for key in ("ProtocolVersion", "Baudrate"):
@@ -469,64 +473,59 @@ def _header_signal(name: str, start: int, length: int, lo: int, hi: int) -> Sign
     return Signal(name, start, length, False, 1.0, 0.0, lo, hi, lo, hi, "", "", "uint", "", "")
 
 
-def _echo_raw(s: Signal) -> str:
-    """Spell the raw value of a counter echo field (15 for none)."""
-    return f"self.{s.field}.map_or(AliveCounter::INVALID, AliveCounter::get)"
+_ECHO_RAW = "{this}.map_or(AliveCounter::INVALID, AliveCounter::get)"
+
+#: How each kind of signal is written, read, turned into an ``f64`` and built from one:
+#: ``{spec}`` is its description, ``{this}`` its field (or constant), ``{type}`` its Rust type,
+#: ``{var}`` the ``f64`` in ``from_values``.
+_CODEC: dict[str, tuple[str, str, str, str]] = {
+    "enum": (
+        "w.raw({spec}, i64::from({this}.raw()));",
+        "r.choice({spec}, {type}::from_raw)?",
+        "f64::from({this}.raw())",
+        "choice_value({spec}, {var}, {type}::from_raw)?",
+    ),
+    "bool": (
+        "w.flag({spec}, {this});",
+        "r.flag({spec})?",
+        "f64::from(u8::from({this}))",
+        "flag_value({spec}, {var})?",
+    ),
+    "f64": (
+        "w.physical({spec}, {this})?;",
+        "r.physical({spec})?",
+        "{this}",
+        "non_finite_check({spec}, {var})?",
+    ),
+    "uint": (
+        "w.raw({spec}, i64::from({this}));",
+        "r.uint({spec})?",
+        "f64::from({this})",
+        "uint_value({spec}, {var})?",
+    ),
+    "echo": (
+        f"w.raw({{spec}}, i64::from({_ECHO_RAW}));",
+        "AliveCounter::new(r.uint({spec})?)",
+        f"f64::from({_ECHO_RAW})",
+        "AliveCounter::new(uint_value({spec}, {var})?)",
+    ),
+    # A constant is written, checked on decode and checked in from_values; it has no field.
+    "const": (
+        "w.raw({spec}, i64::from({this}));",
+        "r.int({spec})?",
+        "f64::from({this})",
+        "int_value({spec}, {var})?",
+    ),
+}
+WRITE, READ, VALUE, FROM_VALUE = range(4)
 
 
-def _write(s: Signal) -> str:
-    spec = f"&Self::{s.const}"
-    if s.kind == "enum":
-        return f"w.raw({spec}, i64::from(self.{s.field}.raw()));"
-    if s.kind == "bool":
-        return f"w.flag({spec}, self.{s.field});"
-    if s.kind == "f64":
-        return f"w.physical({spec}, self.{s.field})?;"
-    if s.kind == "uint":
-        return f"w.raw({spec}, i64::from(self.{s.field}));"
-    if s.kind == "const":
-        return f"w.raw({spec}, i64::from({snake(s.name).upper()}));"
-    return f"w.raw({spec}, i64::from({_echo_raw(s)}));"
-
-
-def _read(s: Signal) -> str:
-    spec = f"&Self::{s.const}"
-    if s.kind == "enum":
-        return f"r.choice({spec}, {s.rust_type}::from_raw)?"
-    if s.kind == "bool":
-        return f"r.flag({spec})?"
-    if s.kind == "f64":
-        return f"r.physical({spec})?"
-    if s.kind == "uint":
-        return f"r.uint({spec})?"
-    return f"AliveCounter::new(r.uint({spec})?)"
-
-
-def _value(s: Signal) -> str:
-    if s.kind == "enum":
-        return f"f64::from(self.{s.field}.raw())"
-    if s.kind == "bool":
-        return f"f64::from(u8::from(self.{s.field}))"
-    if s.kind == "f64":
-        return f"self.{s.field}"
-    if s.kind == "uint":
-        return f"f64::from(self.{s.field})"
-    if s.kind == "const":
-        return f"f64::from({snake(s.name).upper()})"
-    return f"f64::from({_echo_raw(s)})"
-
-
-def _from_value(s: Signal) -> str:
-    spec = f"&Self::{s.const}"
-    if s.kind == "enum":
-        return f"{s.field}: choice_value({spec}, {s.var}, {s.rust_type}::from_raw)?,"
-    if s.kind == "bool":
-        return f"{s.field}: flag_value({spec}, {s.var})?,"
-    if s.kind == "f64":
-        return f"{s.field}: non_finite_check({spec}, {s.var})?,"
-    if s.kind == "uint":
-        return f"{s.field}: uint_value({spec}, {s.var})?,"
-    return f"{s.field}: AliveCounter::new(uint_value({spec}, {s.var})?),"
+def _codec(s: Signal, what: int) -> str:
+    """Spell how ``s`` is written, read, made an ``f64`` or built (``what``)."""
+    this = snake(s.name).upper() if s.kind == "const" else f"self.{s.field}"
+    return _CODEC[s.kind][what].format(
+        spec=f"&Self::{s.const}", this=this, type=s.rust_type, var=s.var
+    )
 
 
 def _enum(t: Table) -> list[str]:
@@ -612,7 +611,7 @@ def _frame(f: Frame, c: Contract) -> list[str]:
     )
     w("")
     w("    fn values(&self) -> SignalValues {")
-    vals = ", ".join(_value(s) for s in f.signals)
+    vals = ", ".join(_codec(s, VALUE) for s in f.signals)
     w(f"        SignalValues::from_array([{vals}])")
     w("    }")
     w("")
@@ -620,10 +619,10 @@ def _frame(f: Frame, c: Contract) -> list[str]:
     w(f"        let [{', '.join(s.var for s in f.signals)}] = take(values)?;")
     for s in f.signals:
         if s.kind == "const":
-            w(f"        int_value(&Self::{s.const}, {s.var})?;")
+            w(f"        {_codec(s, FROM_VALUE)};")
     w("        Ok(Self {")
     for s in f.fields:
-        w(f"            {_from_value(s)}")
+        w(f"            {s.field}: {_codec(s, FROM_VALUE)},")
     w("        })")
     w("    }")
     w("}")
@@ -634,7 +633,7 @@ def _frame(f: Frame, c: Contract) -> list[str]:
     w("    fn encode(&self, counter: AliveCounter) -> Result<Encoded, EncodeError> {")
     w(f"        let {'mut ' if f.signals else ''}w = Writer::new();")
     for s in f.signals:
-        w(f"        {_write(s)}")
+        w(f"        {_codec(s, WRITE)}")
     w("        Ok(w.finish(Self::ID, counter))")
     w("    }")
     w("")
@@ -643,9 +642,9 @@ def _frame(f: Frame, c: Contract) -> list[str]:
     w(f"        let {var} = Reader::open(Self::ID, id, dlc, data)?;")
     for s in f.signals:
         if s.kind == "const":
-            w(f"        r.int(&Self::{s.const})?;")
+            w(f"        {_codec(s, READ)};")
         else:
-            w(f"        let {s.var} = {_read(s)};")
+            w(f"        let {s.var} = {_codec(s, READ)};")
     w(f"        Ok(Self {{ {', '.join(s.field for s in f.fields)} }})")
     w("    }")
     w("}")
@@ -817,26 +816,46 @@ def render(dbc_path: Path = DBC) -> str:
     return rustfmt(render_unformatted(load(dbc_path)))
 
 
+def _frames_doc() -> ModuleType:
+    """Load the renderer of docs/frames.md (tools/gen_frames_doc.py, beside this file)."""
+    path = Path(__file__).with_name("gen_frames_doc.py")
+    spec = importlib.util.spec_from_file_location("gen_frames_doc", path)
+    if spec is None or spec.loader is None:
+        raise RuntimeError(f"cannot load {path}")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def outputs(dbc_path: Path = DBC) -> dict[Path, str]:
+    """Every file generated from the DBC at ``dbc_path``, and its text.
+
+    The core's frame code (:data:`OUT`) and the frames document (docs/frames.md).
+    """
+    doc_gen = _frames_doc()
+    return {OUT: render(dbc_path), doc_gen.OUT: doc_gen.render(dbc_path)}
+
+
 def main(argv: list[str] | None = None) -> int:
-    """Write (or with ``--check`` verify) the generated frames.rs; returns the exit status."""
+    """Write (or with ``--check`` verify) every file generated from the DBC; the exit status."""
     parser = argparse.ArgumentParser(description=(__doc__ or "").splitlines()[0])
-    parser.add_argument("--check", action="store_true", help="exit 1 if the file is stale")
+    parser.add_argument("--check", action="store_true", help="exit 1 if a file is stale")
     parser.add_argument("--dbc", type=Path, default=DBC, help="DBC file (default: the package's)")
-    parser.add_argument("--out", type=Path, default=OUT, help="output (default: wire/frames.rs)")
     args = parser.parse_args(argv)
     try:
-        text = render(args.dbc)
+        files = outputs(args.dbc)
     except DbcError as e:
         print(f"{args.dbc}: {e}", file=sys.stderr)
         return 2
+    stale = [p for p, text in files.items() if not p.exists() or p.read_text("utf-8") != text]
     if args.check:
-        current = args.out.read_text(encoding="utf-8") if args.out.exists() else ""
-        if current != text:
-            print(f"{args.out} is out of date: run python tools/gen_wire.py", file=sys.stderr)
-            return 1
-        return 0
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text(text, encoding="utf-8")
+        for path in stale:
+            print(f"{path} is out of date: run python tools/gen_wire.py", file=sys.stderr)
+        return 1 if stale else 0
+    for path in stale:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text(files[path], encoding="utf-8")
+        print(f"wrote {path.relative_to(ROOT) if path.is_relative_to(ROOT) else path}")
     return 0
 
 

@@ -119,45 +119,12 @@ def message(frame: str | int) -> Message:
         raise FrameError(f"no frame {shown!r} in the DBC") from None
 
 
-def frame_id(name: str) -> int:
-    """CAN ID of the frame called ``name`` in the DBC.
-
-    Parameters
-    ----------
-    name : str
-        DBC frame name.
-
-    Returns
-    -------
-    int
-        11-bit CAN ID (also the frame's E2E data ID).
-
-    Raises
-    ------
-    orthosis.errors.FrameError
-        If no frame of the contract has that name.
-    """
-    return _core.wire_frame_id(name)
+#: CAN ID of the frame called ``name`` in the DBC (``FrameError`` if none): the core's.
+frame_id = _core.wire_frame_id
 
 
-def frame_name(can_id: int) -> str:
-    """DBC name of the frame with CAN ID ``can_id``.
-
-    Parameters
-    ----------
-    can_id : int
-        11-bit CAN ID.
-
-    Returns
-    -------
-    str
-
-    Raises
-    ------
-    orthosis.errors.FrameError
-        If no frame of the contract has that ID.
-    """
-    return _core.wire_frame_name(can_id)
+#: DBC name of the frame with CAN ID ``can_id`` (``FrameError`` if none): the core's.
+frame_name = _core.wire_frame_name
 
 
 def cyclic_frames() -> dict[str, float]:
@@ -171,42 +138,12 @@ def cyclic_frames() -> dict[str, float]:
     return {f["name"]: float(f["cycle_time_ms"]) for f in _core.wire_frames() if f["cycle_time_ms"]}
 
 
-def frame_bits_nominal(data_len: int = 8) -> int:
-    """Bits of a classic base-format (11-bit ID) data frame without stuff bits (the core's).
-
-    SOF, ID, RTR, IDE, r0 and DLC (19 bits), the data, the CRC with its delimiter (16), the ACK
-    slot and delimiter (2), end of frame (7) and the intermission (3): 111 bits for 8 bytes.
-
-    Parameters
-    ----------
-    data_len : int
-        Data bytes, 0..255.
-
-    Returns
-    -------
-    int
-        Bits on the wire.
-    """
-    return _core.wire_frame_bits_nominal(data_len)
+#: Bits of a classic 11-bit-ID data frame of ``data_len`` bytes without stuffing (111 for 8).
+frame_bits_nominal = _core.wire_frame_bits_nominal
 
 
-def frame_bits_worst_case(data_len: int = 8) -> int:
-    """Bits of the same frame with worst-case bit stuffing: 135 for 8 bytes (the core's).
-
-    A stuff bit may follow every four bits of the stuffed region (SOF to the end of the CRC
-    sequence, ``34 + 8 n`` bits), adding ``floor((34 + 8 n - 1) / 4)`` bits.
-
-    Parameters
-    ----------
-    data_len : int
-        Data bytes, 0..255.
-
-    Returns
-    -------
-    int
-        Bits on the wire.
-    """
-    return _core.wire_frame_bits_worst_case(data_len)
+#: Bits of the same frame with worst-case bit stuffing (135 for 8 bytes).
+frame_bits_worst_case = _core.wire_frame_bits_worst_case
 
 
 def periodic_bits_per_s() -> dict[str, tuple[float, float, float]]:
@@ -250,20 +187,8 @@ def bus_load_pct(bit_rate_bps: float = BIT_RATE_BPS) -> dict[str, float]:
     }
 
 
-def alive_counter(n: int) -> int:
-    """Alive counter of a sender's frame number ``n`` (0 for the first): ``n`` steps from 0.
-
-    Parameters
-    ----------
-    n : int
-        Frames the sender sent before this one (>= 0).
-
-    Returns
-    -------
-    int
-        0..14 (the core's :class:`AliveCounter` stepping, 14 wraps to 0).
-    """
-    return _core.wire_alive_counter(n)
+#: Alive counter of a sender's frame number ``n`` (0 for the first): 0, 1, ..., 14, 0, ...
+alive_counter = _core.wire_alive_counter
 
 
 def sample_frames(

@@ -310,13 +310,7 @@ impl E2eState {
         }
         let counter = AliveCounter::new(status & 0x0F).ok_or(E2eError::InvalidCounter)?;
         let Some(last) = self.last else {
-            self.last = Some(counter);
-            self.candidate = None;
-            return Ok(E2eOk {
-                counter,
-                lost: 0,
-                status: E2eStatus::Initial,
-            });
+            return Ok(self.accept(counter, 0, E2eStatus::Initial));
         };
         let delta = counter.delta_from(last);
         if delta == 0 {
@@ -325,29 +319,29 @@ impl E2eState {
             });
         }
         if delta <= self.max_delta {
-            self.last = Some(counter);
-            self.candidate = None;
             let lost = delta - 1;
-            return Ok(E2eOk {
-                counter,
-                lost,
-                status: if lost == 0 {
-                    E2eStatus::Ok
-                } else {
-                    E2eStatus::OkSomeLost
-                },
-            });
+            let status = if lost == 0 {
+                E2eStatus::Ok
+            } else {
+                E2eStatus::OkSomeLost
+            };
+            return Ok(self.accept(counter, lost, status));
         }
         if self.candidate.map(AliveCounter::next) == Some(counter) {
-            self.last = Some(counter);
-            self.candidate = None;
-            return Ok(E2eOk {
-                counter,
-                lost: 0,
-                status: E2eStatus::Resync,
-            });
+            return Ok(self.accept(counter, 0, E2eStatus::Resync));
         }
         self.candidate = Some(counter);
         Err(E2eError::WrongSequence { delta })
+    }
+
+    /// Takes `counter` as the last accepted one.
+    fn accept(&mut self, counter: AliveCounter, lost: u8, status: E2eStatus) -> E2eOk {
+        self.last = Some(counter);
+        self.candidate = None;
+        E2eOk {
+            counter,
+            lost,
+            status,
+        }
     }
 }

@@ -84,23 +84,10 @@ impl SignalSpec {
         if !value.is_finite() {
             return Err(EncodeError::NonFinite { signal: self.name });
         }
-        let clamped = if value < self.min {
-            self.min
-        } else if value > self.max {
-            self.max
-        } else {
-            value
-        };
+        let clamped = clamp(value, self.min, self.max);
         // `as` saturates; the raw clamp guards the last half LSB against rounding.
         let raw = libm::round((clamped - self.offset) / self.factor) as i64;
-        let raw = if raw < self.raw_min {
-            self.raw_min
-        } else if raw > self.raw_max {
-            self.raw_max
-        } else {
-            raw
-        };
-        Ok((raw, clamped != value))
+        Ok((clamp(raw, self.raw_min, self.raw_max), clamped != value))
     }
 
     /// The label of `raw` in the value table, if any.
@@ -146,6 +133,18 @@ impl FrameSpec {
     /// The signal called `name`.
     pub fn signal(&self, name: &str) -> Option<&'static SignalSpec> {
         self.signals.iter().find(|s| s.name == name)
+    }
+}
+
+/// `value` limited to `lo..=hi` (`lo <= hi`); unlike `clamp` of the standard library, it cannot
+/// panic.
+fn clamp<T: PartialOrd>(value: T, lo: T, hi: T) -> T {
+    if value < lo {
+        lo
+    } else if value > hi {
+        hi
+    } else {
+        value
     }
 }
 
