@@ -242,166 +242,152 @@ fn assert_close(a: f64, b: f64, spec: &SignalSpec) {
     );
 }
 
-fn pinned<F: WireFrame + std::fmt::Debug>(frame: &F, ctr: u8, bytes: [u8; 8]) -> F {
+/// Encodes `frame` with counter `ctr`, checks the bytes against the pinned ones, and decodes them
+/// back to every payload value within half an LSB (integers exactly).
+fn pinned(frame: Frame, ctr: u8, bytes: [u8; 8]) {
+    let spec = frame.spec();
     let enc = frame.encode(counter(ctr)).unwrap();
-    assert_eq!(
-        enc.data,
-        bytes,
-        "{} encodes to the pinned bytes",
-        F::SPEC.name
-    );
+    assert_eq!(enc.data, bytes, "{} encodes to the pinned bytes", spec.name);
     assert!(!enc.is_saturated());
     let mut rx = E2eState::default();
-    let ok = rx.check(u32::from(F::SPEC.id) as u16, &bytes).unwrap();
-    assert_eq!(ok.counter.get(), ctr);
-    F::decode(u32::from(F::SPEC.id), 8, &bytes).unwrap()
+    assert_eq!(rx.check(spec.id, &bytes).unwrap().counter.get(), ctr);
+    let back = decode_any(u32::from(spec.id), &bytes).unwrap();
+    let (sent, got) = (frame.values(), back.values());
+    assert_eq!(sent.as_slice().len(), spec.payload().len());
+    for ((s, a), b) in spec
+        .payload()
+        .iter()
+        .zip(sent.as_slice())
+        .zip(got.as_slice())
+    {
+        assert_close(*a, *b, s);
+    }
 }
 
 #[test]
-fn pinned_estop() {
-    let f = EStop {
-        source: EStopSource::Test,
-    };
-    let d = pinned(&f, 0, [0xB4, 0x30, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00]);
-    assert_eq!(d, f);
-}
-
-#[test]
-fn pinned_knee_torque_command() {
-    let f = KneeTorqueCommand {
-        mode: CommandMode::Assist,
-        setpoint_nm: 42.37,
-        torque_limit_nm: 120.0,
-        fault: FaultCode::None,
-        source: TorqueSource::Obs,
-    };
-    let d = pinned(&f, 5, [0x22, 0x15, 0x8D, 0x10, 0xE0, 0x2E, 0x00, 0x02]);
-    assert_close(d.setpoint_nm, 42.37, &KneeTorqueCommand::SETPOINT);
-    assert_close(d.torque_limit_nm, 120.0, &KneeTorqueCommand::LIMIT);
-    assert_eq!((d.mode, d.fault, d.source), (f.mode, f.fault, f.source));
-
-    let f = KneeTorqueCommand {
-        mode: CommandMode::ZeroTorque,
-        setpoint_nm: -7.5,
-        torque_limit_nm: 35.25,
-        fault: FaultCode::InsoleTimeout,
-        source: TorqueSource::None,
-    };
-    let d = pinned(&f, 13, [0x9B, 0x3D, 0x12, 0xFD, 0xC5, 0x0D, 0x02, 0x03]);
-    assert_close(d.setpoint_nm, -7.5, &KneeTorqueCommand::SETPOINT);
-    assert_close(d.torque_limit_nm, 35.25, &KneeTorqueCommand::LIMIT);
-    assert_eq!((d.mode, d.fault, d.source), (f.mode, f.fault, f.source));
-}
-
-#[test]
-fn pinned_torque_limit_request() {
-    let f = TorqueLimitRequest {
-        torque_limit_nm: 80.5,
-    };
-    let d = pinned(&f, 14, [0x2D, 0x0E, 0x72, 0x1F, 0x00, 0x00, 0x00, 0x00]);
-    assert_close(d.torque_limit_nm, 80.5, &TorqueLimitRequest::LIMIT);
-}
-
-#[test]
-fn pinned_re_enable_request() {
-    let f = ReEnableRequest { request_id: 7 };
-    // Bytes 2..5 spell the key "RENA".
-    let d = pinned(&f, 3, [0x1C, 0x03, b'R', b'E', b'N', b'A', 0x07, 0x00]);
-    assert_eq!(d, f);
-}
-
-#[test]
-fn pinned_drive_feedback() {
-    let f = DriveFeedback {
-        state: DriveState::Enabled,
-        motor_torque_nm: -12.34,
-        last_command_counter: Some(counter(4)),
-    };
-    let d = pinned(&f, 9, [0x05, 0x19, 0x2E, 0xFB, 0x04, 0x00, 0x00, 0x00]);
-    assert_close(d.motor_torque_nm, -12.34, &DriveFeedback::TORQUE);
-    assert_eq!(
-        (d.state, d.last_command_counter),
-        (f.state, f.last_command_counter)
-    );
-}
-
-#[test]
-fn pinned_joint_encoder() {
-    let f = JointEncoder {
-        ankle_fault: false,
-        knee_fault: false,
-        ankle_angle_rad: 1.7453292,
-        knee_flexion_rad: 1.6580628,
-    };
-    let d = pinned(&f, 1, [0x3C, 0x01, 0x76, 0x28, 0x85, 0xAA, 0xA5, 0xA4]);
-    assert_close(
-        d.ankle_angle_rad,
-        f.ankle_angle_rad,
-        &JointEncoder::ANKLE_ANGLE,
-    );
-    assert_close(
-        d.knee_flexion_rad,
-        f.knee_flexion_rad,
-        &JointEncoder::KNEE_FLEXION,
-    );
-    assert!(!d.ankle_fault && !d.knee_fault);
-
-    let f = JointEncoder {
-        ankle_fault: true,
-        knee_fault: true,
-        ankle_angle_rad: 1.5707964,
-        knee_flexion_rad: -0.0123456,
-    };
-    let d = pinned(&f, 10, [0x3E, 0x3A, 0x9E, 0xD7, 0x77, 0x80, 0x34, 0x25]);
-    assert_close(
-        d.ankle_angle_rad,
-        f.ankle_angle_rad,
-        &JointEncoder::ANKLE_ANGLE,
-    );
-    assert_close(
-        d.knee_flexion_rad,
-        f.knee_flexion_rad,
-        &JointEncoder::KNEE_FLEXION,
-    );
-    assert!(d.ankle_fault && d.knee_fault);
-}
-
-#[test]
-fn pinned_insole() {
-    let f = Insole {
+fn pinned_vectors() {
+    use Frame as F;
+    let cases = [
+        (
+            F::EStop(EStop {
+                source: EStopSource::Test,
+            }),
+            0,
+            [0xB4, 0x30, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00],
+        ),
+        (
+            F::KneeTorqueCommand(KneeTorqueCommand {
+                mode: CommandMode::Assist,
+                setpoint_nm: 42.37,
+                torque_limit_nm: 120.0,
+                fault: FaultCode::None,
+                source: TorqueSource::Obs,
+            }),
+            5,
+            [0x22, 0x15, 0x8D, 0x10, 0xE0, 0x2E, 0x00, 0x02],
+        ),
+        (
+            F::KneeTorqueCommand(KneeTorqueCommand {
+                mode: CommandMode::ZeroTorque,
+                setpoint_nm: -7.5,
+                torque_limit_nm: 35.25,
+                fault: FaultCode::InsoleTimeout,
+                source: TorqueSource::None,
+            }),
+            13,
+            [0x9B, 0x3D, 0x12, 0xFD, 0xC5, 0x0D, 0x02, 0x03],
+        ),
+        (
+            F::TorqueLimitRequest(TorqueLimitRequest {
+                torque_limit_nm: 80.5,
+            }),
+            14,
+            [0x2D, 0x0E, 0x72, 0x1F, 0x00, 0x00, 0x00, 0x00],
+        ),
+        // Bytes 2..5 spell the key "RENA".
+        (
+            F::ReEnableRequest(ReEnableRequest { request_id: 7 }),
+            3,
+            [0x1C, 0x03, b'R', b'E', b'N', b'A', 0x07, 0x00],
+        ),
+        (
+            F::DriveFeedback(DriveFeedback {
+                state: DriveState::Enabled,
+                motor_torque_nm: -12.34,
+                last_command_counter: Some(counter(4)),
+            }),
+            9,
+            [0x05, 0x19, 0x2E, 0xFB, 0x04, 0x00, 0x00, 0x00],
+        ),
+        (
+            F::JointEncoder(JointEncoder {
+                ankle_fault: false,
+                knee_fault: false,
+                ankle_angle_rad: 1.7453292,
+                knee_flexion_rad: 1.6580628,
+            }),
+            1,
+            [0x3C, 0x01, 0x76, 0x28, 0x85, 0xAA, 0xA5, 0xA4],
+        ),
+        (
+            F::JointEncoder(JointEncoder {
+                ankle_fault: true,
+                knee_fault: true,
+                ankle_angle_rad: 1.5707964,
+                knee_flexion_rad: -0.0123456,
+            }),
+            10,
+            [0x3E, 0x3A, 0x9E, 0xD7, 0x77, 0x80, 0x34, 0x25],
+        ),
+        // Every force lies on the 0.25 N grid: the decode is exact.
+        (
+            F::Insole(Insole {
+                fault: false,
+                toe_normal_n: -905.5,
+                heel_normal_n: 1467.25,
+                toe_shear_n: 111.75,
+                heel_shear_n: -177.0,
+            }),
+            11,
+            [0xAC, 0x0B, 0x2A, 0xA6, 0x41, 0xFF, 0x86, 0xA7],
+        ),
+        (
+            F::Insole(Insole {
+                fault: true,
+                toe_normal_n: 24.5,
+                heel_normal_n: 79.5,
+                toe_shear_n: -2.75,
+                heel_shear_n: -9.5,
+            }),
+            6,
+            [0x40, 0x16, 0xB2, 0xD4, 0x8B, 0xD4, 0x5F, 0xFB],
+        ),
+        (
+            F::EstimatorStatus(EstimatorStatus {
+                state: EstimatorState::Assist,
+                fault: FaultCode::None,
+                protocol_version: wire::PROTOCOL_VERSION,
+                rejected_frames: 513,
+                deadline_misses: 2,
+                re_enable_ack: 7,
+            }),
+            12,
+            [0x90, 0x3C, 0x00, 0x01, 0x01, 0x02, 0x02, 0x07],
+        ),
+    ];
+    for (frame, ctr, bytes) in cases {
+        pinned(frame, ctr, bytes);
+    }
+    // Exact where the values lie on the grid.
+    let exact = Insole {
         fault: false,
         toe_normal_n: -905.5,
         heel_normal_n: 1467.25,
         toe_shear_n: 111.75,
         heel_shear_n: -177.0,
     };
-    // Every value lies on the 0.25 N grid: the decode is exact.
-    let d = pinned(&f, 11, [0xAC, 0x0B, 0x2A, 0xA6, 0x41, 0xFF, 0x86, 0xA7]);
-    assert_eq!(d, f);
-
-    let f = Insole {
-        fault: true,
-        toe_normal_n: 24.5,
-        heel_normal_n: 79.5,
-        toe_shear_n: -2.75,
-        heel_shear_n: -9.5,
-    };
-    let d = pinned(&f, 6, [0x40, 0x16, 0xB2, 0xD4, 0x8B, 0xD4, 0x5F, 0xFB]);
-    assert_eq!(d, f);
-}
-
-#[test]
-fn pinned_estimator_status() {
-    let f = EstimatorStatus {
-        state: EstimatorState::Assist,
-        fault: FaultCode::None,
-        protocol_version: wire::PROTOCOL_VERSION,
-        rejected_frames: 513,
-        deadline_misses: 2,
-        re_enable_ack: 7,
-    };
-    let d = pinned(&f, 12, [0x90, 0x3C, 0x00, 0x01, 0x01, 0x02, 0x02, 0x07]);
-    assert_eq!(d, f);
+    let bytes = exact.encode(counter(11)).unwrap().data;
+    assert_eq!(Insole::decode(0x110, 8, &bytes).unwrap(), exact);
 }
 
 // ---------------------------------------------------------------------------------------------
