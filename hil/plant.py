@@ -407,6 +407,31 @@ class ClosedLoopPlant:
         }
 
 
+def decoded_sample(frames: list[bytes]) -> list[float]:
+    """The sample a receiver decodes from its ``[JointEncoder, Insole]`` frames' data.
+
+    Parameters
+    ----------
+    frames : list of bytes
+        The encoder's and the insole's frame data.
+
+    Returns
+    -------
+    list of float
+        ``[ankle, knee_flexion, toe_n, heel_n, toe_shear, heel_shear]`` (rad, rad, N, N, N, N).
+    """
+    enc = _core.wire_decode(wire.frame_id("JointEncoder"), frames[0])
+    ins = _core.wire_decode(wire.frame_id("Insole"), frames[1])
+    return [
+        float(enc["AnkleAngle"]),
+        float(enc["KneeFlexion"]),
+        float(ins["ToeNormalForce"]),
+        float(ins["HeelNormalForce"]),
+        float(ins["ToeShearForce"]),
+        float(ins["HeelShearForce"]),
+    ]
+
+
 class PlantNode:
     """Puts a plant and its drive on the bus.
 
@@ -435,6 +460,11 @@ class PlantNode:
         self.sent_frames: list[tuple[int, bytes]] = []
         self.send_errors = 0
         self.motor_nm: list[float] = []
+        #: The SYNC counter each prepared sample echoes (15: no SYNC yet).
+        self.sample_syncs: list[int] = []
+        #: Each prepared sample as its frames carry it (quantized): the readings a receiver
+        #: decodes, ``[ankle, knee_flexion, toe_n, heel_n, toe_shear, heel_shear]``.
+        self.decoded: list[list[float]] = []
         self._pending: list[can.Message] = []
 
     def prepare(self, n: int) -> list[can.Message]:
@@ -454,9 +484,15 @@ class PlantNode:
         counter = wire.alive_counter(self.prepared)
         self.prepared += 1
         feedback = _core.wire_encode("DriveFeedback", self.drive.feedback_signals(), counter)
+        # The sensors sample on the SYNC (the node's last command frame the drive took) and echo
+        # its counter (15 before the first): the node puts the readings into their sample
+        # whatever their arrival time.
+        sensors = wire.sample_frames(s, counter, sync=self.drive.last_counter)
+        self.sample_syncs.append(self.drive.last_counter)
+        self.decoded.append(decoded_sample([data for _, data in sensors]))
         self._pending = [
             FrameMessage(arbitration_id=can_id, is_extended_id=False, data=data)
-            for can_id, data in [(self.feedback_id, feedback), *wire.sample_frames(s, counter)]
+            for can_id, data in [(self.feedback_id, feedback), *sensors]
         ]
         return self._pending
 

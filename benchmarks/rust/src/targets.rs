@@ -258,7 +258,8 @@ impl NodeUnit {
             .enumerate()
             .map(|(k, s)| {
                 let counter = AliveCounter::nth(k as u64);
-                let [enc, ins] = SampleFrames::new(s)
+                // The sensors echo the SYNC they sampled on: the node's command of cycle k.
+                let [enc, ins] = SampleFrames::new(s, Some(counter))
                     .encode(counter)
                     .unwrap_or_else(|e| panic!("sample {k} does not encode: {e:?}"));
                 let drive = DriveFeedback {

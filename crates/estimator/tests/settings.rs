@@ -38,7 +38,7 @@ fn node_fields_are_unique_and_flat() {
     assert_eq!(sorted.len(), n.len(), "duplicate names in {n:?}");
     // The node's own fields, then every field of the shaping and the supervisor.
     let expected =
-        3 + names(ShapingConfig::default()).len() + names(SupervisorConfig::default()).len();
+        4 + names(ShapingConfig::default()).len() + names(SupervisorConfig::default()).len();
     assert_eq!(n.len(), expected);
     assert_eq!(
         &n[..5],
@@ -46,8 +46,8 @@ fn node_fields_are_unique_and_flat() {
             "estimator",
             "assist_ratio",
             "source",
-            "hard_limit_nm",
-            "rate_limit_nm_per_s"
+            "delay_horizon_cycles",
+            "hard_limit_nm"
         ]
     );
     assert!(n.contains(&"require_drive_feedback"));

@@ -44,6 +44,9 @@ use crate::estimator::{PyEstimates, PyEstimatorConfig};
 ///     Divergence gates on z^ and its rate (defaults 150 N m, 5000 N m/s).
 /// max_joint_speed_rad_s : float
 ///     Angle-change plausibility (rad/s, default 15).
+/// delay_horizon_cycles : int
+///     Delay horizon H (cycles, 0..8, default 5): a sample waits up to H cycles after its SYNC
+///     for its readings; within it a late or reordered frame costs latency, not accuracy.
 #[pyclass(
     name = "NodeConfig",
     module = "orthosis._core",
@@ -56,7 +59,7 @@ pub struct PyNodeConfig(pub NodeConfig);
 #[pymethods]
 impl PyNodeConfig {
     #[new]
-    #[pyo3(signature = (estimator=None, assist_ratio=0.5, source="OBS", hard_limit_nm=120.0, rate_limit_nm_per_s=2000.0, cycle_budget_us=500.0, require_drive_feedback=true, degrade_after=4, safe_stop_after=10, recover_after=20, safe_stop_ramp_rising_s=0.3, safe_stop_ramp_static_s=0.05, degraded_ramp_s=0.1, startup_cycles=250, self_check_cycles=50, innovation_gate_rad=0.01, max_disturbance_nm=150.0, max_disturbance_rate_nm_s=5000.0, max_joint_speed_rad_s=15.0))]
+    #[pyo3(signature = (estimator=None, assist_ratio=0.5, source="OBS", hard_limit_nm=120.0, rate_limit_nm_per_s=2000.0, cycle_budget_us=500.0, require_drive_feedback=true, degrade_after=4, safe_stop_after=10, recover_after=20, safe_stop_ramp_rising_s=0.3, safe_stop_ramp_static_s=0.05, degraded_ramp_s=0.1, startup_cycles=250, self_check_cycles=50, innovation_gate_rad=0.01, max_disturbance_nm=150.0, max_disturbance_rate_nm_s=5000.0, max_joint_speed_rad_s=15.0, delay_horizon_cycles=None))]
     #[allow(clippy::too_many_arguments)]
     fn new(
         py: Python<'_>,
@@ -79,6 +82,7 @@ impl PyNodeConfig {
         max_disturbance_nm: f64,
         max_disturbance_rate_nm_s: f64,
         max_joint_speed_rad_s: f64,
+        delay_horizon_cycles: Option<u8>,
     ) -> PyResult<Self> {
         let source = match source {
             "OBS" => AssistSource::Obs,
@@ -190,6 +194,8 @@ impl PyNodeConfig {
                 rate_limit_nm_s: rate_limit_nm_per_s,
                 ..ShapingConfig::default()
             },
+            delay_horizon_cycles: delay_horizon_cycles
+                .unwrap_or(NodeConfig::default().delay_horizon_cycles),
         };
         Node::new(cfg).map_err(|e| param_error(py, e))?;
         Ok(Self(cfg))
@@ -224,6 +230,11 @@ impl PyNodeConfig {
     #[getter]
     fn cycle_budget_us(&self) -> f64 {
         self.0.supervisor.cycle_budget_us
+    }
+    /// Delay horizon H (cycles): a sample waits up to H cycles after its SYNC for its readings.
+    #[getter]
+    fn delay_horizon_cycles(&self) -> u8 {
+        self.0.delay_horizon_cycles
     }
 
     /// Every setting as plain Python values (for sidecars and JSON).
@@ -267,6 +278,7 @@ impl PyNodeConfig {
         d.set_item("overrun_cycles", s.overrun_cycles)?;
         d.set_item("self_check_cycles", s.self_check_cycles)?;
         d.set_item("max_frame_age_cycles", s.max_frame_age_cycles)?;
+        d.set_item("delay_horizon_cycles", self.0.delay_horizon_cycles)?;
         Ok(d)
     }
 
@@ -313,10 +325,40 @@ pub struct PyCycleResult {
     verdicts: Vec<u16>,
     command_id: u16,
     call_ns: u64,
+    stepped: Vec<(u64, bool, (bool, bool, bool), [f64; 3], (bool, bool, bool))>,
 }
 
 #[pymethods]
 impl PyCycleResult {
+    /// The sample the estimates belong to (the cycle whose SYNC it was taken on); None before
+    /// the first sample was stepped.
+    #[getter]
+    fn sample(&self) -> Option<u64> {
+        self.out.sample
+    }
+    /// Cycles between the estimates' sample and this cycle (0 in lockstep without delay).
+    #[getter]
+    fn estimate_age_cycles(&self) -> Option<u64> {
+        self.out.sample.map(|_| self.out.estimate_age_cycles)
+    }
+    /// Samples stepped in this cycle (0 while waiting for a late reading, more on catch-up).
+    #[getter]
+    fn samples_stepped(&self) -> u8 {
+        self.out.samples_stepped
+    }
+    /// The command held (no fresh, valid sample this cycle): its magnitude did not grow.
+    #[getter]
+    fn held(&self) -> bool {
+        self.out.held
+    }
+    /// The samples stepped in this cycle, in sample order: tuples
+    /// ``(sample, complete, (ankle, knee, insole) valid, (id_nm, grf_nm, obs_nm) knee torques,
+    /// (id_valid, grf_valid, obs_valid))``; `complete`: every reading arrived within the
+    /// horizon.
+    #[getter]
+    fn stepped(&self) -> Vec<(u64, bool, (bool, bool, bool), [f64; 3], (bool, bool, bool))> {
+        self.stepped.clone()
+    }
     /// Duration of the core call `Node::cycle` itself (ns), measured in Rust.
     #[getter]
     fn call_ns(&self) -> u64 {
@@ -564,12 +606,45 @@ impl PyNodeCore {
             missed_deadline,
         );
         let call_ns = u64::try_from(started.elapsed().as_nanos()).unwrap_or(u64::MAX);
+        let stepped = self
+            .inner
+            .stepped_samples()
+            .map(|st| {
+                let e = &st.estimates;
+                (
+                    st.sample,
+                    st.complete,
+                    (st.inputs.ankle, st.inputs.knee, st.inputs.insole),
+                    [e.id.y, e.grf.y, e.obs.y],
+                    (e.id_valid, e.grf_valid, e.obs_valid),
+                )
+            })
+            .collect();
         Ok(PyCycleResult {
             out,
             verdicts: self.verdict_buf.iter().map(|v| *v as u16).collect(),
             command_id: orthosis_estimator::wire::KNEE_TORQUE_COMMAND_ID,
             call_ns,
+            stepped,
         })
+    }
+
+    /// The KneeTorqueCommand frame to send at the start of the next cycle, before anything
+    /// else: the SYNC its sensors sample on (before the first cycle an OFF command at zero).
+    fn sync_frame<'py>(&self, py: Python<'py>) -> Bound<'py, PyBytes> {
+        PyBytes::new(py, &self.inner.sync_frame())
+    }
+
+    /// Samples stepped so far and lost (stepped without a reading): a dict with ``stepped``,
+    /// ``lost``, ``lost_encoder``, ``lost_insole``.
+    fn sample_counts<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        let c = self.inner.sample_counts();
+        let d = PyDict::new(py);
+        d.set_item("stepped", c.stepped)?;
+        d.set_item("lost", c.lost)?;
+        d.set_item("lost_encoder", c.lost_encoder)?;
+        d.set_item("lost_insole", c.lost_insole)?;
+        Ok(d)
     }
 
     /// Received frames by verdict name since the start.

@@ -25,7 +25,7 @@ use super::e2e::AliveCounter;
 use super::spec::{FrameSpec, SignalSpec};
 
 /// Version of this wire contract (the DBC's `ProtocolVersion`), sent in [`EstimatorStatus`].
-pub const PROTOCOL_VERSION: u8 = 1;
+pub const PROTOCOL_VERSION: u8 = 2;
 /// Nominal bit rate of the bus (the DBC's `Baudrate`, bit/s).
 pub const BIT_RATE_BPS: u32 = 1_000_000;
 /// Data length code of every frame (bytes).
@@ -519,7 +519,9 @@ impl WireFrame for EStop {
     }
 }
 
-/// Knee-torque command of the estimator to the drive, every cycle (1 kHz).
+/// Knee-torque command of the estimator to the drive, sent at the start of every cycle (1 kHz),
+/// before any computation; it is the SYNC of the cycle: the sensors sample on its reception, and
+/// the drive applies it (computed in the previous cycle: a fixed one-cycle delay).
 ///
 /// ID 0x020 (32), DLC 8, every 1 ms, sent by ESTIMATOR.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -980,7 +982,7 @@ impl WireFrame for DriveFeedback {
     }
 }
 
-/// Joint encoders, sampled at the cycle instant (1 kHz).
+/// Joint encoders, sampled on the reception of each SYNC (KneeTorqueCommand, 1 kHz).
 ///
 /// ID 0x100 (256), DLC 8, every 1 ms, sent by ENCODER.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -991,11 +993,15 @@ pub struct JointEncoder {
     /// 1 = the knee encoder reports a fault; KneeFlexion is not to be used.
     /// `KneeEncoderFault`: byte 1 bit 5; 0..1.
     pub knee_fault: bool,
+    /// Alive counter of the SYNC (KneeTorqueCommand) the angles were sampled on; 15 = no SYNC seen
+    /// yet.
+    /// `SyncCounter`: bits 14-17; 0..14, 15 = none.
+    pub sync_counter: Option<AliveCounter>,
     /// Ankle angle phi1: shank from the horizontal (rad); 100 deg seated, 90 deg standing.
-    /// `AnkleAngle`: bytes 2-4; LSB 2e-07 rad, offset 0, 0.75..2.4 rad.
+    /// `AnkleAngle`: bits 18-40; LSB 4e-07 rad, offset 0, 0.75..2.4 rad.
     pub ankle_angle_rad: f64,
     /// Knee flexion kappa = phi1 - phi2 (rad); 0 standing, 95 deg seated.
-    /// `KneeFlexion`: bytes 5-7; LSB 2e-07 rad, offset -0.5, -0.35..2.45 rad.
+    /// `KneeFlexion`: bits 41-63; LSB 4e-07 rad, offset -0.5, -0.35..2.45 rad.
     pub knee_flexion_rad: f64,
 }
 
@@ -1032,33 +1038,48 @@ impl JointEncoder {
         unit: "",
         choices: &[],
     };
-    /// `AnkleAngle`: bytes 2-4; LSB 2e-07 rad, offset 0, 0.75..2.4 rad.
+    /// `SyncCounter`: bits 14-17; 0..14, 15 = none.
+    pub const SYNC_COUNTER: SignalSpec = SignalSpec {
+        name: "SyncCounter",
+        start_bit: 14,
+        bit_len: 4,
+        signed: false,
+        factor: 1.0,
+        offset: 0.0,
+        min: 0.0,
+        max: 15.0,
+        raw_min: 0,
+        raw_max: 15,
+        unit: "",
+        choices: &[],
+    };
+    /// `AnkleAngle`: bits 18-40; LSB 4e-07 rad, offset 0, 0.75..2.4 rad.
     pub const ANKLE_ANGLE: SignalSpec = SignalSpec {
         name: "AnkleAngle",
-        start_bit: 16,
-        bit_len: 24,
+        start_bit: 18,
+        bit_len: 23,
         signed: false,
-        factor: 2e-7,
+        factor: 4e-7,
         offset: 0.0,
         min: 0.75,
         max: 2.4,
-        raw_min: 3_750_000,
-        raw_max: 12_000_000,
+        raw_min: 1_875_000,
+        raw_max: 6_000_000,
         unit: "rad",
         choices: &[],
     };
-    /// `KneeFlexion`: bytes 5-7; LSB 2e-07 rad, offset -0.5, -0.35..2.45 rad.
+    /// `KneeFlexion`: bits 41-63; LSB 4e-07 rad, offset -0.5, -0.35..2.45 rad.
     pub const KNEE_FLEXION: SignalSpec = SignalSpec {
         name: "KneeFlexion",
-        start_bit: 40,
-        bit_len: 24,
+        start_bit: 41,
+        bit_len: 23,
         signed: false,
-        factor: 2e-7,
+        factor: 4e-7,
         offset: -0.5,
         min: -0.35,
         max: 2.45,
-        raw_min: 750_000,
-        raw_max: 14_750_000,
+        raw_min: 375_000,
+        raw_max: 7_375_000,
         unit: "rad",
         choices: &[],
     };
@@ -1074,6 +1095,7 @@ impl JointEncoder {
             ALIVE_COUNTER_SIGNAL,
             Self::ANKLE_FAULT,
             Self::KNEE_FAULT,
+            Self::SYNC_COUNTER,
             Self::ANKLE_ANGLE,
             Self::KNEE_FLEXION,
         ],
@@ -1083,16 +1105,22 @@ impl JointEncoder {
         SignalValues::from_array([
             f64::from(u8::from(self.ankle_fault)),
             f64::from(u8::from(self.knee_fault)),
+            f64::from(
+                self.sync_counter
+                    .map_or(AliveCounter::INVALID, AliveCounter::get),
+            ),
             self.ankle_angle_rad,
             self.knee_flexion_rad,
         ])
     }
 
     fn from_values(values: &[f64]) -> Result<Self, EncodeError> {
-        let [ankle_fault, knee_fault, ankle_angle_rad, knee_flexion_rad] = take(values)?;
+        let [ankle_fault, knee_fault, sync_counter, ankle_angle_rad, knee_flexion_rad] =
+            take(values)?;
         Ok(Self {
             ankle_fault: flag_value(&Self::ANKLE_FAULT, ankle_fault)?,
             knee_fault: flag_value(&Self::KNEE_FAULT, knee_fault)?,
+            sync_counter: AliveCounter::new(uint_value(&Self::SYNC_COUNTER, sync_counter)?),
             ankle_angle_rad: non_finite_check(&Self::ANKLE_ANGLE, ankle_angle_rad)?,
             knee_flexion_rad: non_finite_check(&Self::KNEE_FLEXION, knee_flexion_rad)?,
         })
@@ -1106,6 +1134,13 @@ impl WireFrame for JointEncoder {
         let mut w = Writer::new();
         w.flag(&Self::ANKLE_FAULT, self.ankle_fault);
         w.flag(&Self::KNEE_FAULT, self.knee_fault);
+        w.raw(
+            &Self::SYNC_COUNTER,
+            i64::from(
+                self.sync_counter
+                    .map_or(AliveCounter::INVALID, AliveCounter::get),
+            ),
+        );
         w.physical(&Self::ANKLE_ANGLE, self.ankle_angle_rad)?;
         w.physical(&Self::KNEE_FLEXION, self.knee_flexion_rad)?;
         Ok(w.finish(Self::ID, counter))
@@ -1115,18 +1150,21 @@ impl WireFrame for JointEncoder {
         let r = Reader::open(Self::ID, id, dlc, data)?;
         let ankle_fault = r.flag(&Self::ANKLE_FAULT)?;
         let knee_fault = r.flag(&Self::KNEE_FAULT)?;
+        let sync_counter = AliveCounter::new(r.uint(&Self::SYNC_COUNTER)?);
         let ankle_angle_rad = r.physical(&Self::ANKLE_ANGLE)?;
         let knee_flexion_rad = r.physical(&Self::KNEE_FLEXION)?;
         Ok(Self {
             ankle_fault,
             knee_fault,
+            sync_counter,
             ankle_angle_rad,
             knee_flexion_rad,
         })
     }
 }
 
-/// Insole forces, sampled at the cycle instant (1 kHz); normal forces > 0 press on the sole.
+/// Insole forces, sampled on the reception of each SYNC (KneeTorqueCommand, 1 kHz); normal forces >
+/// 0 press on the sole.
 ///
 /// ID 0x110 (272), DLC 8, every 1 ms, sent by INSOLE.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -1134,14 +1172,18 @@ pub struct Insole {
     /// 1 = the insole reports a fault; no force is to be used.
     /// `InsoleFault`: byte 1 bit 4; 0..1.
     pub fault: bool,
+    /// Alive counter of the SYNC (KneeTorqueCommand) the forces were sampled on; 15 = no SYNC seen
+    /// yet.
+    /// `SyncCounter`: bits 13-16; 0..14, 15 = none.
+    pub sync_counter: Option<AliveCounter>,
     /// Toe sensor normal force F_T,z; reads tension (down to about -900 N) near seat-off.
-    /// `ToeNormalForce`: bits 16-28; LSB 0.25 N, offset -1300, -1200..700 N.
+    /// `ToeNormalForce`: bits 17-29; LSB 0.25 N, offset -1300, -1200..700 N.
     pub toe_normal_n: f64,
     /// Heel sensor normal force F_H,z; up to about +1500 N near seat-off.
-    /// `HeelNormalForce`: bits 29-41; LSB 0.25 N, offset -200, -200..1840 N.
+    /// `HeelNormalForce`: bits 30-42; LSB 0.25 N, offset -200, -200..1840 N.
     pub heel_normal_n: f64,
     /// Toe sensor shear force F_T,x.
-    /// `ToeShearForce`: bits 42-52, signed; LSB 0.25 N, offset 0, -250..250 N.
+    /// `ToeShearForce`: bits 43-52, signed; LSB 0.5 N, offset 0, -250..250 N.
     pub toe_shear_n: f64,
     /// Heel sensor shear force F_H,x.
     /// `HeelShearForce`: bits 53-63, signed; LSB 0.25 N, offset 0, -250..250 N.
@@ -1166,10 +1208,25 @@ impl Insole {
         unit: "",
         choices: &[],
     };
-    /// `ToeNormalForce`: bits 16-28; LSB 0.25 N, offset -1300, -1200..700 N.
+    /// `SyncCounter`: bits 13-16; 0..14, 15 = none.
+    pub const SYNC_COUNTER: SignalSpec = SignalSpec {
+        name: "SyncCounter",
+        start_bit: 13,
+        bit_len: 4,
+        signed: false,
+        factor: 1.0,
+        offset: 0.0,
+        min: 0.0,
+        max: 15.0,
+        raw_min: 0,
+        raw_max: 15,
+        unit: "",
+        choices: &[],
+    };
+    /// `ToeNormalForce`: bits 17-29; LSB 0.25 N, offset -1300, -1200..700 N.
     pub const TOE_NORMAL: SignalSpec = SignalSpec {
         name: "ToeNormalForce",
-        start_bit: 16,
+        start_bit: 17,
         bit_len: 13,
         signed: false,
         factor: 0.25,
@@ -1181,10 +1238,10 @@ impl Insole {
         unit: "N",
         choices: &[],
     };
-    /// `HeelNormalForce`: bits 29-41; LSB 0.25 N, offset -200, -200..1840 N.
+    /// `HeelNormalForce`: bits 30-42; LSB 0.25 N, offset -200, -200..1840 N.
     pub const HEEL_NORMAL: SignalSpec = SignalSpec {
         name: "HeelNormalForce",
-        start_bit: 29,
+        start_bit: 30,
         bit_len: 13,
         signed: false,
         factor: 0.25,
@@ -1196,18 +1253,18 @@ impl Insole {
         unit: "N",
         choices: &[],
     };
-    /// `ToeShearForce`: bits 42-52, signed; LSB 0.25 N, offset 0, -250..250 N.
+    /// `ToeShearForce`: bits 43-52, signed; LSB 0.5 N, offset 0, -250..250 N.
     pub const TOE_SHEAR: SignalSpec = SignalSpec {
         name: "ToeShearForce",
-        start_bit: 42,
-        bit_len: 11,
+        start_bit: 43,
+        bit_len: 10,
         signed: true,
-        factor: 0.25,
+        factor: 0.5,
         offset: 0.0,
         min: -250.0,
         max: 250.0,
-        raw_min: -1000,
-        raw_max: 1000,
+        raw_min: -500,
+        raw_max: 500,
         unit: "N",
         choices: &[],
     };
@@ -1237,6 +1294,7 @@ impl Insole {
             CRC_SIGNAL,
             ALIVE_COUNTER_SIGNAL,
             Self::FAULT,
+            Self::SYNC_COUNTER,
             Self::TOE_NORMAL,
             Self::HEEL_NORMAL,
             Self::TOE_SHEAR,
@@ -1247,6 +1305,10 @@ impl Insole {
     fn values(&self) -> SignalValues {
         SignalValues::from_array([
             f64::from(u8::from(self.fault)),
+            f64::from(
+                self.sync_counter
+                    .map_or(AliveCounter::INVALID, AliveCounter::get),
+            ),
             self.toe_normal_n,
             self.heel_normal_n,
             self.toe_shear_n,
@@ -1255,9 +1317,11 @@ impl Insole {
     }
 
     fn from_values(values: &[f64]) -> Result<Self, EncodeError> {
-        let [fault, toe_normal_n, heel_normal_n, toe_shear_n, heel_shear_n] = take(values)?;
+        let [fault, sync_counter, toe_normal_n, heel_normal_n, toe_shear_n, heel_shear_n] =
+            take(values)?;
         Ok(Self {
             fault: flag_value(&Self::FAULT, fault)?,
+            sync_counter: AliveCounter::new(uint_value(&Self::SYNC_COUNTER, sync_counter)?),
             toe_normal_n: non_finite_check(&Self::TOE_NORMAL, toe_normal_n)?,
             heel_normal_n: non_finite_check(&Self::HEEL_NORMAL, heel_normal_n)?,
             toe_shear_n: non_finite_check(&Self::TOE_SHEAR, toe_shear_n)?,
@@ -1272,6 +1336,13 @@ impl WireFrame for Insole {
     fn encode(&self, counter: AliveCounter) -> Result<Encoded, EncodeError> {
         let mut w = Writer::new();
         w.flag(&Self::FAULT, self.fault);
+        w.raw(
+            &Self::SYNC_COUNTER,
+            i64::from(
+                self.sync_counter
+                    .map_or(AliveCounter::INVALID, AliveCounter::get),
+            ),
+        );
         w.physical(&Self::TOE_NORMAL, self.toe_normal_n)?;
         w.physical(&Self::HEEL_NORMAL, self.heel_normal_n)?;
         w.physical(&Self::TOE_SHEAR, self.toe_shear_n)?;
@@ -1282,12 +1353,14 @@ impl WireFrame for Insole {
     fn decode(id: u32, dlc: u8, data: &[u8]) -> Result<Self, DecodeError> {
         let r = Reader::open(Self::ID, id, dlc, data)?;
         let fault = r.flag(&Self::FAULT)?;
+        let sync_counter = AliveCounter::new(r.uint(&Self::SYNC_COUNTER)?);
         let toe_normal_n = r.physical(&Self::TOE_NORMAL)?;
         let heel_normal_n = r.physical(&Self::HEEL_NORMAL)?;
         let toe_shear_n = r.physical(&Self::TOE_SHEAR)?;
         let heel_shear_n = r.physical(&Self::HEEL_SHEAR)?;
         Ok(Self {
             fault,
+            sync_counter,
             toe_normal_n,
             heel_normal_n,
             toe_shear_n,
@@ -1307,7 +1380,7 @@ pub struct EstimatorStatus {
     /// Active (or latched) fault.
     /// `FaultCode`: byte 2; 0..13.
     pub fault: FaultCode,
-    /// Version of this wire contract (1).
+    /// Version of this wire contract (2: sensors echo the SYNC counter).
     /// `ProtocolVersion`: byte 3; 0..255.
     pub protocol_version: u8,
     /// Received frames that failed a check, wraps at 65536.
