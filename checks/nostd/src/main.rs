@@ -66,9 +66,11 @@ fn run() -> Result<(), i32> {
     }
 
     // The bundle at rest in the seated pose: the SVF starts at rest on the first sample, so ID
-    // reads the (zero) seated torque; every estimate stays finite and valid.
+    // reads the (zero) seated torque; every estimate stays finite and valid (ID once the SVF has
+    // settled from its start: `id_settle_samples`).
     let mut estimator = Estimator::new(EstimatorConfig::default()).map_err(|_| 3)?;
     let knee_flexion = v.phi1_0 - v.phi2_0;
+    let settle = u64::from(estimator.id_settle_samples());
     for n in 0..STEPS_AT_REST {
         let sample = Sample {
             time_us: n * 1000,
@@ -88,7 +90,8 @@ fn run() -> Result<(), i32> {
                 .chain(e.grf.iter())
                 .chain(e.obs.iter())
                 .all(|x| x.is_finite());
-        if !(finite && e.id_valid && e.grf_valid && e.obs_valid) {
+        let id_valid_expected = n + 1 >= settle;
+        if !(finite && e.id_valid == id_valid_expected && e.grf_valid && e.obs_valid) {
             return Err(4);
         }
         if !(e.id.x.abs() < 1e-6 && e.id.y.abs() < 1e-6) {
