@@ -8,10 +8,10 @@
 use nalgebra::Vector3;
 
 use crate::grf::{FootParams, GrfEstimator, InsoleForces};
-use crate::model::Model;
+use crate::model::{Model, Trig};
 use crate::observer::{EncoderMeasurement, Observer, ObserverConfig, State, STATE_DIM};
 use crate::params::{BodyParams, ParamError};
-use crate::seat::{SeatKind, SeatModel};
+use crate::seat::{SeatKind, SeatLaw, SeatModel};
 use crate::svf::Svf;
 use crate::Vector2;
 
@@ -24,8 +24,11 @@ pub struct EstimatorConfig {
     pub body: BodyParams,
     /// Foot and insole geometry.
     pub foot: FootParams,
-    /// Form of eq. (19).
+    /// Form of eq. (19); [`SeatKind::Fitted`] takes the coefficients from `seat_law`.
     pub seat: SeatKind,
+    /// The seat's coefficients when `seat` is [`SeatKind::Fitted`] (e.g. identified from a
+    /// calibration recording), `None` otherwise.
+    pub seat_law: Option<SeatLaw>,
     /// `h_SO - z3,0` (m).
     pub seat_clearance_m: f64,
     /// SVF cut-off (Hz).
@@ -38,6 +41,14 @@ pub struct EstimatorConfig {
     pub grf_shear: bool,
     /// GRF keeps the `phi1''` term of (27), with the SVF's acceleration.
     pub grf_inertia: bool,
+    /// Where the insole gives no shear (`grf_shear` false), the GRF input takes the model's shear
+    /// instead of zero: `F_x` of the ankle reaction ([`Model::ground_shear_t`]) on the angles, with
+    /// rates and accelerations from an own SVF pair at `model_shear_cutoff_hz`. Without effect
+    /// when `grf_shear` is true.
+    pub model_shear: bool,
+    /// Cut-off of the model shear's SVF pair (Hz): below the ID's, since accelerations carry the
+    /// encoders' noise straight into the shear.
+    pub model_shear_cutoff_hz: f64,
     /// Build the seat from the seated pose measured at start-up (mean of the first
     /// `calibration_samples` valid encoder samples) instead of `body`'s assumed pose.
     pub seat_calibration: bool,
@@ -51,12 +62,15 @@ impl Default for EstimatorConfig {
             body: BodyParams::reference(),
             foot: FootParams::DEFAULT,
             seat: SeatKind::Balanced,
+            seat_law: None,
             seat_clearance_m: 0.08,
             cutoff_hz: 40.0,
             dt: 1e-3,
             observer: ObserverConfig::default(),
             grf_shear: true,
             grf_inertia: false,
+            model_shear: false,
+            model_shear_cutoff_hz: 15.0,
             seat_calibration: false,
             calibration_samples: 50,
         }
@@ -151,6 +165,8 @@ pub struct Estimator {
     cfg: EstimatorConfig,
     model: Model,
     svf: [Svf; 2],
+    shear_svf: [Svf; 2],
+    use_model_shear: bool,
     grf: GrfEstimator,
     obs: Observer,
     last: Estimates,
@@ -170,8 +186,24 @@ impl Estimator {
             foot: FootParams::new(cfg.foot)?,
             ..cfg
         };
-        let model = Model::new(cfg.body, cfg.seat, cfg.seat_clearance_m)?;
+        let model = match (cfg.seat, cfg.seat_law) {
+            (SeatKind::Fitted, Some(law)) => {
+                if cfg.seat_calibration {
+                    // The seat calibration rebuilds a seat of eq. (19) from the measured pose.
+                    return Err(ParamError::OutOfRange(
+                        "seat_calibration (a fitted seat needs none)",
+                    ));
+                }
+                Model::with_seat(cfg.body, SeatModel::from_law(&law)?)
+            }
+            (SeatKind::Fitted, None) => {
+                return Err(ParamError::OutOfRange("seat (fitted needs seat_law)"))
+            }
+            (_, Some(_)) => return Err(ParamError::OutOfRange("seat_law (needs seat fitted)")),
+            (kind, None) => Model::new(cfg.body, kind, cfg.seat_clearance_m)?,
+        };
         let svf = Svf::new(cfg.cutoff_hz, cfg.dt)?;
+        let shear_svf = Svf::new(cfg.model_shear_cutoff_hz, cfg.dt)?;
         let obs = Observer::new(
             model,
             &ObserverConfig {
@@ -191,6 +223,8 @@ impl Estimator {
             cfg,
             model,
             svf: [svf, svf],
+            shear_svf: [shear_svf, shear_svf],
+            use_model_shear: cfg.model_shear && !cfg.grf_shear,
             grf: GrfEstimator::new(&cfg.body, cfg.foot, cfg.grf_shear, cfg.grf_inertia),
             obs,
             last: Estimates::EMPTY,
@@ -227,7 +261,7 @@ impl Estimator {
 
     /// Back to the state before the first sample (seat calibration restarts too).
     pub fn reset(&mut self) {
-        for s in &mut self.svf {
+        for s in self.svf.iter_mut().chain(self.shear_svf.iter_mut()) {
             s.reset();
         }
         self.obs.reset();
@@ -267,7 +301,7 @@ impl Estimator {
     /// Restarts the filters (SVF, ID, GRF hold, observer) from the next valid sample, keeping the
     /// seat model (measured or assumed): used after a re-enable.
     pub fn restart(&mut self) {
-        for s in &mut self.svf {
+        for s in self.svf.iter_mut().chain(self.shear_svf.iter_mut()) {
             s.reset();
         }
         self.obs.reset();
@@ -344,11 +378,10 @@ impl Estimator {
         e.svf = [y1, y2];
 
         // ID (20) on the filtered angles.
-        let id = self.model.inverse(
-            &Vector2::new(y1.x, y2.x),
-            &Vector2::new(y1.y, y2.y),
-            &Vector2::new(y1.z, y2.z),
-        );
+        let trig = Trig::new(&Vector2::new(y1.x, y2.x));
+        let id = self
+            .model
+            .inverse_t(&trig, &Vector2::new(y1.y, y2.y), &Vector2::new(y1.z, y2.z));
         if both && id.x.is_finite() && id.y.is_finite() {
             e.id = id;
             e.id_valid = true;
@@ -357,8 +390,20 @@ impl Estimator {
         }
 
         // GRF (26)-(27) with the angle the SVF was fed (measured or extrapolated).
+        // The shear of the GRF input: measured, the model's (on the ID's filtered angles, with the
+        // rates and accelerations of the own SVF pair), or none.
+        let shear_n = if self.cfg.grf_shear {
+            f.toe_shear_n + f.heel_shear_n
+        } else if self.use_model_shear {
+            let z1 = self.shear_svf[0].update(in1);
+            let z2 = self.shear_svf[1].update(in2);
+            self.model
+                .ground_shear_t(&trig, &Vector2::new(z1.y, z2.y), &Vector2::new(z1.z, z2.z))
+        } else {
+            0.0
+        };
         if insole_ok {
-            let g = self.grf.torques(f, in1, y1.z);
+            let g = self.grf.torques_with_shear(f, shear_n, in1, y1.z);
             if g.x.is_finite() && g.y.is_finite() {
                 e.grf = g;
                 self.have_insole = true;

@@ -211,6 +211,19 @@ impl GrfEstimator {
         } else {
             0.0
         };
+        self.torques_with_shear(insole, shear, phi1, phi1_dd)
+    }
+
+    /// [`GrfEstimator::torques`] with the shear `F_GRF,x` (N) given by the caller (the insole's
+    /// sum, or the model's where the insole has no shear sensing), instead of the readings'.
+    #[inline]
+    pub fn torques_with_shear(
+        &self,
+        insole: &InsoleForces,
+        shear: f64,
+        phi1: f64,
+        phi1_dd: f64,
+    ) -> Vector2 {
         let normal = insole.toe_normal_n + insole.heel_normal_n;
         let m_a = self.foot.ankle_torque_from_insole(
             shear,

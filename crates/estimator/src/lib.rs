@@ -62,7 +62,7 @@ pub use grf::{FootParams, GrfEstimator};
 pub use model::Model;
 pub use observer::{Observer, ObserverConfig};
 pub use params::{BodyParams, BodyValues, ParamError};
-pub use seat::{SeatKind, SeatModel};
+pub use seat::{SeatKind, SeatLaw, SeatModel};
 pub use svf::Svf;
 
 /// Two-element column vector (joint space).

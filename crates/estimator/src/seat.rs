@@ -17,6 +17,21 @@ pub enum SeatKind {
     Literal,
     /// No seat at all (free double pendulum).
     None,
+    /// Coefficients given directly ([`SeatLaw`]), e.g. fitted to a calibration recording; they do
+    /// not depend on the body or its seated pose. Build it with [`SeatModel::from_law`].
+    Fitted,
+}
+
+/// A seat law of the form (16)-(17) given by its coefficients, not derived from a body: what the
+/// identification of a calibration recording fits.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SeatLaw {
+    /// Vertical coefficient `c_v` (N/m^2), `>= 0`.
+    pub vertical_n_per_m2: f64,
+    /// Horizontal coefficient `c_h` (N/m^2), either sign (negative for a shank leaning back).
+    pub horizontal_n_per_m2: f64,
+    /// Seat-off height `h_SO` of the hip (m).
+    pub seat_off_height_m: f64,
 }
 
 /// The seat of one model, built from that model's own parameters and seated pose.
@@ -64,6 +79,8 @@ impl SeatModel {
             SeatKind::Balanced => w * libm::cos(b.phi1_0) / libm::sin(b.phi1_0),
             SeatKind::Literal => w * libm::atan(b.phi1_0),
             SeatKind::None => 0.0,
+            // A fitted seat's coefficients do not come from a body.
+            SeatKind::Fitted => return Err(ParamError::OutOfRange("seat (fitted needs seat_law)")),
         };
         let (c_v, h_so) = match kind {
             SeatKind::None => (0.0, f64::NEG_INFINITY),
@@ -75,6 +92,37 @@ impl SeatModel {
             c_h,
             h_so,
         })
+    }
+
+    /// A seat with the given coefficients ([`SeatKind::Fitted`]): finite, `c_v >= 0`.
+    pub fn from_law(law: &SeatLaw) -> Result<Self, ParamError> {
+        for (name, x) in [
+            ("seat_law.vertical", law.vertical_n_per_m2),
+            ("seat_law.horizontal", law.horizontal_n_per_m2),
+            ("seat_law.seat_off_height", law.seat_off_height_m),
+        ] {
+            if !x.is_finite() {
+                return Err(ParamError::NotFinite(name));
+            }
+        }
+        if law.vertical_n_per_m2 < 0.0 {
+            return Err(ParamError::Negative("seat_law.vertical"));
+        }
+        Ok(Self {
+            kind: SeatKind::Fitted,
+            c_v: law.vertical_n_per_m2,
+            c_h: law.horizontal_n_per_m2,
+            h_so: law.seat_off_height_m,
+        })
+    }
+
+    /// The coefficients as a [`SeatLaw`] (`h_SO` is `-inf` without a seat).
+    pub fn law(&self) -> SeatLaw {
+        SeatLaw {
+            vertical_n_per_m2: self.c_v,
+            horizontal_n_per_m2: self.c_h,
+            seat_off_height_m: self.h_so,
+        }
     }
 
     /// Which form of eq. (19) this seat uses.

@@ -9,7 +9,7 @@ use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyDictMethods};
 
 use crate::error::{param_error, shape_error};
-use crate::model::{seat_kind, seat_name};
+use crate::model::{seat_kind, seat_law, seat_name};
 use crate::params::{PyBodyParams, PyFootParams};
 
 /// Configuration of the estimator bundle (ID, GRF, OBS).
@@ -20,8 +20,10 @@ use crate::params::{PyBodyParams, PyFootParams};
 ///     The estimators' own model (default Table 1 "Ref."); its phi1_0, phi2_0 build the seat.
 /// foot : FootParams, optional
 ///     Foot and insole geometry (default DESIGN.md section 6).
-/// seat : {"balanced", "literal", "none"}
-///     Form of eq. (19).
+/// seat : {"balanced", "literal", "none", "fitted"}
+///     Form of eq. (19); "fitted" takes the coefficients from `seat_law`.
+/// seat_law : tuple of float, optional
+///     (c_v, c_h, h_SO) in (N/m^2, N/m^2, m), with seat="fitted" only.
 /// seat_clearance : float
 ///     h_SO - z3,0 (m).
 /// cutoff_hz : float
@@ -36,6 +38,11 @@ use crate::params::{PyBodyParams, PyFootParams};
 ///     GRF uses the shear readings (default True).
 /// grf_inertia : bool
 ///     GRF keeps the phi1'' term of eq. (27) with the SVF acceleration (default False).
+/// model_shear : bool
+///     Without measured shear (grf_shear False) the GRF input takes the model's shear (default
+///     False).
+/// model_shear_cutoff_hz : float
+///     Cut-off of the model shear's own SVF pair (Hz), default 15.
 /// seat_calibration : bool
 ///     Build the seat from the seated pose measured at start-up (default False).
 /// calibration_samples : int
@@ -74,7 +81,7 @@ fn fixed<const N: usize>(
 #[pymethods]
 impl PyEstimatorConfig {
     #[new]
-    #[pyo3(signature = (body=None, foot=None, seat="balanced", seat_clearance=0.08, cutoff_hz=40.0, dt=0.001, process_noise=None, measurement_noise=None, grf_shear=true, grf_inertia=false, seat_calibration=false, calibration_samples=50))]
+    #[pyo3(signature = (body=None, foot=None, seat="balanced", seat_clearance=0.08, cutoff_hz=40.0, dt=0.001, process_noise=None, measurement_noise=None, grf_shear=true, grf_inertia=false, seat_calibration=false, calibration_samples=50, seat_law=None, model_shear=false, model_shear_cutoff_hz=15.0))]
     #[allow(clippy::too_many_arguments)]
     fn new(
         py: Python<'_>,
@@ -90,12 +97,16 @@ impl PyEstimatorConfig {
         grf_inertia: bool,
         seat_calibration: bool,
         calibration_samples: i64,
+        seat_law: Option<(f64, f64, f64)>,
+        model_shear: bool,
+        model_shear_cutoff_hz: f64,
     ) -> PyResult<Self> {
         let d = EstimatorConfig::default();
         let cfg = EstimatorConfig {
             body: body.map_or(d.body, |b| b.0),
             foot: foot.map_or(d.foot, |f| f.0),
             seat: seat_kind(py, seat)?,
+            seat_law: seat_law.map(self::seat_law),
             seat_clearance_m: seat_clearance,
             cutoff_hz,
             dt,
@@ -116,6 +127,8 @@ impl PyEstimatorConfig {
             },
             grf_shear,
             grf_inertia,
+            model_shear,
+            model_shear_cutoff_hz,
             seat_calibration,
             calibration_samples: u32::try_from(calibration_samples).map_err(|_| {
                 crate::error::error(
@@ -180,6 +193,27 @@ impl PyEstimatorConfig {
     fn grf_inertia(&self) -> bool {
         self.0.grf_inertia
     }
+    /// The fitted seat's `(c_v, c_h, h_SO)` (N/m^2, N/m^2, m), None unless seat is "fitted".
+    #[getter]
+    fn seat_law(&self) -> Option<(f64, f64, f64)> {
+        self.0.seat_law.map(|l| {
+            (
+                l.vertical_n_per_m2,
+                l.horizontal_n_per_m2,
+                l.seat_off_height_m,
+            )
+        })
+    }
+    /// Without measured shear, the GRF input takes the model's shear.
+    #[getter]
+    fn model_shear(&self) -> bool {
+        self.0.model_shear
+    }
+    /// Cut-off of the model shear's SVF pair (Hz).
+    #[getter]
+    fn model_shear_cutoff_hz(&self) -> f64 {
+        self.0.model_shear_cutoff_hz
+    }
     /// Seat built from the seated pose measured at start-up.
     #[getter]
     fn seat_calibration(&self) -> bool {
@@ -219,6 +253,9 @@ impl PyEstimatorConfig {
         d.set_item("grf_inertia", self.0.grf_inertia)?;
         d.set_item("seat_calibration", self.0.seat_calibration)?;
         d.set_item("calibration_samples", self.0.calibration_samples)?;
+        d.set_item("seat_law", self.seat_law())?;
+        d.set_item("model_shear", self.0.model_shear)?;
+        d.set_item("model_shear_cutoff_hz", self.0.model_shear_cutoff_hz)?;
         Ok(d)
     }
 }
