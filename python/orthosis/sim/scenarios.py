@@ -32,8 +32,14 @@ from orthosis.sim.controller import ComputedTorqueController
 from orthosis.sim.reference import MinimumJerkReference
 from orthosis.sim.sensors import SensorSettings
 
-#: The names of the scenarios shipped with the package, in the paper's order (Figs. 7-10).
+#: The names of the paper's scenarios shipped with the package, in the paper's order (Figs. 7-10):
+#: what ``--scenario all`` runs.
 SCENARIO_NAMES: tuple[str, ...] = ("noise", "mismatch", "cop-step", "initial-angles")
+#: The calibration recordings of :mod:`orthosis.calibration`, beyond the paper
+#: (docs/calibration.md): the thigh-leading sit-to-stand and the gentle one.
+CALIBRATION_SCENARIOS: tuple[str, ...] = ("calibration", "calibration-gentle")
+#: Every packaged scenario.
+PACKAGED_SCENARIOS: tuple[str, ...] = SCENARIO_NAMES + CALIBRATION_SCENARIOS
 
 #: Body parameters a ``params`` table may set: SI units, initial angles in degrees.
 BODY_PARAM_KEYS: tuple[str, ...] = (
@@ -76,6 +82,7 @@ DEFAULTS: dict[str, Any] = {
         "rise_end_s": 2.0,
         "start_deg": [100.0, 5.0],
         "end_deg": [90.0, 90.0],
+        "thigh_lead_s": 0.0,
     },
     "foot": {
         "mass_kg": 1.45,
@@ -294,6 +301,7 @@ class Scenario:
             end_rad=(math.radians(c["end_deg"][0]), math.radians(c["end_deg"][1])),
             rise_start_s=c["rise_start_s"],
             rise_end_s=c["rise_end_s"],
+            thigh_lead_s=c["thigh_lead_s"],
         )
 
     def plant_body(self) -> BodyParams:
@@ -394,16 +402,16 @@ def scenario_path(name: str) -> Path:
     Parameters
     ----------
     name : str
-        One of :data:`SCENARIO_NAMES`.
+        One of :data:`PACKAGED_SCENARIOS`.
 
     Returns
     -------
     pathlib.Path
         The TOML file inside the installed package.
     """
-    if name not in SCENARIO_NAMES:
+    if name not in PACKAGED_SCENARIOS:
         raise ConfigError(
-            f"unknown scenario {name!r} (known: {', '.join(SCENARIO_NAMES)}, or a path)"
+            f"unknown scenario {name!r} (known: {', '.join(PACKAGED_SCENARIOS)}, or a path)"
         )
     return Path(str(resources.files("orthosis") / "scenarios" / f"{name}.toml"))
 
@@ -418,7 +426,7 @@ def load_scenario(
     Parameters
     ----------
     name_or_path : str or pathlib.Path
-        One of :data:`SCENARIO_NAMES` or the path of a TOML file.
+        One of :data:`PACKAGED_SCENARIOS` or the path of a TOML file.
     overrides : mapping, optional
         Dotted keys to values (``{"svf.cutoff_hz": 20}``), applied on top of the file.
     seed : int, optional
@@ -429,7 +437,7 @@ def load_scenario(
     Scenario
         The resolved scenario.
     """
-    if isinstance(name_or_path, str) and name_or_path in SCENARIO_NAMES:
+    if isinstance(name_or_path, str) and name_or_path in PACKAGED_SCENARIOS:
         path = scenario_path(name_or_path)
         source = name_or_path
     else:
@@ -438,7 +446,7 @@ def load_scenario(
         if not path.is_file():
             raise ConfigError(
                 f"scenario {str(name_or_path)!r} is neither a known name "
-                f"({', '.join(SCENARIO_NAMES)}) nor a file"
+                f"({', '.join(PACKAGED_SCENARIOS)}) nor a file"
             )
     try:
         with path.open("rb") as fh:

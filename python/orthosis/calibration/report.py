@@ -1,0 +1,415 @@
+r"""What a calibration could and could not tell: the identifiability report and the bias check.
+
+**Excitation of the base parameters.** The inertial base parameters ``a11 a22 b g1 g2 w`` enter
+the rows of the identification through the core's regressor; a motion excites them all when the
+regressor's columns (scaled to unit norm) are far from dependent. The report's **condition
+number** is ``s_max / s_min`` of that matrix, and a direction ``v_i`` (a right singular vector) is
+**unexcited** when ``s_i / s_max`` is below ``1 / UNEXCITED_CONDITION``: there the prior, not the
+recording, sets the estimate. The regressor is evaluated on angles smoothed harder
+(``Smoothing.excitation_cutoff_hz``, 2 Hz) than for the fit: the encoders' noise, differentiated
+twice, looks like independent accelerations and would make a degenerate motion look excited
+(measured, Fig. 7 noise: condition number 55 at 8 Hz, 1.4e3 at 2 Hz, 8e8 without noise, for a
+sit-to-stand on one time law). Measured at 2 Hz: about 11 for the thigh-leading calibration at any
+noise up to 30 times Fig. 7's, 1.4e2 or more for one time law at up to 10 times; the weakest
+direction of the latter is ``a11 + a22`` (with unit-norm columns: the accelerations of shank and
+thigh are proportional).
+
+**Formal uncertainty** of every identified quantity from the data alone, in the coordinates the
+estimators depend on (the base parameters, ``c_v c_h h_SO``, ``l2`` through the seat, each CoP
+offset; ``l1 = g b / g2`` follows from the base parameters): ``c (J^T J)^+`` with ``J`` the weighted
+rows' Jacobian at the solution and ``c`` the residuals' variance against their weights, inflated by
+the ratio of rows to independent rows (smoothed at ``f_c`` and sampled at ``f_s``, about
+``2 f_c / f_s`` of them are independent). It describes noise, not bias; the errors of this method
+are dominated by bias (smoothing, structural errors of the model), which the bias check looks for.
+
+**Bias check.** Two recordings identified separately should agree within their noise: a
+disagreement of a base parameter beyond :data:`BIAS_REL_LIMIT` (relative), of a length beyond
+:data:`BIAS_LENGTH_LIMIT_M`, or of the seat-off height beyond :data:`BIAS_SEAT_OFF_LIMIT_M` flags a
+bias (a CoP offset not estimated, a foot-geometry error, a structural error of the model). Two
+recordings biased the same way agree and are not flagged: the check catches what differs between
+recordings, not what they share.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from orthosis._core import Model
+from orthosis.calibration.data import CalibrationData
+from orthosis.calibration.identify import (
+    IDENTIFIED_BASE,
+    UNITS,
+    Identification,
+)
+
+#: A direction of the base parameters is unexcited when its singular value is below the largest
+#: over this (between the measured 21 of the thigh-leading motion and 1.5e3 of one time law).
+UNEXCITED_CONDITION = 100.0
+#: The inertial base parameters the excitation is judged on, and their regressor columns.
+EXCITATION_PARAMETERS: tuple[str, ...] = ("a11", "a22", "b", "g1", "g2", "w")
+#: Base parameters of two recordings disagreeing by more than this (relative) flag a bias.
+BIAS_REL_LIMIT = 0.02
+#: Lengths of two recordings disagreeing by more than this flag a bias, m.
+BIAS_LENGTH_LIMIT_M = 0.002
+#: Seat-off heights of two recordings disagreeing by more than this flag a bias, m.
+BIAS_SEAT_OFF_LIMIT_M = 0.005
+#: Components below this share of a direction are not printed.
+_COMPONENT_SHOWN = 0.1
+#: The report's coordinates, in column order (then one CoP offset per recording).
+REPORT_PARAMETERS: tuple[str, ...] = (
+    "a11",
+    "a22",
+    "b",
+    "g1",
+    "g2",
+    "w",
+    "c_v",
+    "c_h",
+    "h_so",
+    "l2",
+)
+_REGRESSOR_COLUMN = {"a11": 0, "a22": 1, "b": 2, "g1": 3, "g2": 4, "w": 7}
+_MA, _MK, _FX, _FZ = 0, 1, 2, 3
+
+
+@dataclass(frozen=True)
+class Direction:
+    """One weakly excited direction of the parameter space.
+
+    Attributes
+    ----------
+    components : dict
+        Parameter name to component (relative units), normalized so the largest is 1, largest
+        first.
+    ratio : float
+        ``s_i / s_max``.
+    """
+
+    components: dict[str, float]
+    ratio: float
+
+    def describe(self) -> str:
+        """One line: the combination and how weak it is."""
+        terms = [
+            f"{'+' if c >= 0 else '-'} {abs(c):.2f} {name}"
+            for name, c in self.components.items()
+            if abs(c) >= _COMPONENT_SHOWN
+        ]
+        combo = " ".join(terms).lstrip("+ ")
+        return f"{combo} (s/s_max = {self.ratio:.1e}: set by the prior)"
+
+
+@dataclass(frozen=True)
+class Identifiability:
+    """The identifiability report of one identification.
+
+    Attributes
+    ----------
+    condition_number : float
+        ``s_max / s_min`` of the inertial base parameters' regressor (unit-norm columns).
+    singular_values : ndarray
+        Its ``s_i / s_max``, largest first.
+    unexcited : list of Direction
+        Directions of the base parameters below ``1 / UNEXCITED_CONDITION``.
+    std_rel : dict
+        Formal relative standard deviation of each identified quantity from the data alone
+        (noise only; ``inf`` along an unexcited direction); ``h_so`` and the CoP offsets in m.
+    names : tuple of str
+        The coordinates of :attr:`std_rel`.
+    """
+
+    condition_number: float
+    singular_values: NDArray[np.float64]
+    unexcited: list[Direction]
+    std_rel: dict[str, float]
+    names: tuple[str, ...]
+
+    @property
+    def all_excited(self) -> bool:
+        """True when the recording excites every direction."""
+        return not self.unexcited
+
+    def to_dict(self) -> dict[str, Any]:
+        """Return the report as plain data."""
+        return {
+            "condition_number": self.condition_number,
+            "singular_values": [float(s) for s in self.singular_values],
+            "unexcited": [
+                {"components": d.components, "ratio": d.ratio, "description": d.describe()}
+                for d in self.unexcited
+            ],
+            "std_rel": dict(self.std_rel),
+        }
+
+
+def _scales(ident: Identification, n_rec: int) -> NDArray[np.float64]:
+    th = ident.base_parameters
+    c_v, c_h, _ = ident.seat_law
+    v = [th[n] for n in ("a11", "a22", "b", "g1", "g2", "w")]
+    v += [abs(c_v), abs(c_h), 0.08, ident.values["l2"]]
+    v += [0.01] * n_rec
+    return np.array([abs(x) if x != 0.0 else 1.0 for x in v])
+
+
+def jacobian(ident: Identification) -> tuple[NDArray[np.float64], tuple[str, ...]]:
+    """The weighted rows' Jacobian in the report's coordinates, columns scaled to magnitudes.
+
+    Parameters
+    ----------
+    ident : Identification
+        An identification.
+
+    Returns
+    -------
+    jac : ndarray
+        ``(rows, parameters)``.
+    names : tuple of str
+        Column names (:data:`REPORT_PARAMETERS`, then ``cop_offset[k]``).
+    """
+    opt = ident.options
+    c_v, c_h, h_so = ident.seat_law
+    law = np.array([c_v, c_h])
+    n_rec = len(ident.data)
+    names = list(REPORT_PARAMETERS) + [f"cop_offset[{k}]" for k in range(n_rec)]
+    n_par = len(names)
+    body = ident.body
+
+    def seat(d: CalibrationData, l1: float, l2: float, h: float) -> NDArray[np.float64]:
+        m = Model(body.replace(l1=l1, l2=l2), seat="fitted", seat_law=(0.0, 0.0, h))
+        return m.seat_regressor(np.vstack([d.q, np.array(d.seated_pose_rad)]))
+
+    blocks = []
+    l1, l2 = ident.values["l1"], ident.values["l2"]
+    for k, d in enumerate(ident.data):
+        s0 = seat(d, l1, l2, h_so)
+        nl = {}
+        for name, (dl2, dh) in {"h_so": (0.0, 1e-5), "l2": (1e-5, 0.0)}.items():
+            sp = seat(d, l1, l2 + dl2, h_so + dh)
+            sm = seat(d, l1, l2 - dl2, h_so - dh)
+            nl[name] = (sp - sm) @ law / (2e-5)
+        h_a = d.foot.ankle_height
+        reg = d.regressor
+        rows: list[tuple[NDArray[np.float64], NDArray[np.float64], dict[str, Any], float, bool]]
+        if d.has_shear:
+            rows = [
+                (reg[:, _MA], s0[:-1, _MA], {n: v[:-1, _MA] for n, v in nl.items()}, 0.0, True),
+                (reg[:, _FX], s0[:-1, _FX], {n: v[:-1, _FX] for n, v in nl.items()}, 0.0, False),
+            ]
+        else:
+            rows = [
+                (
+                    reg[:, _MA] - h_a * reg[:, _FX],
+                    s0[:-1, _MA] - h_a * s0[:-1, _FX],
+                    {n: v[:-1, _MA] - h_a * v[:-1, _FX] for n, v in nl.items()},
+                    0.0,
+                    True,
+                )
+            ]
+        rows.append(
+            (reg[:, _FZ], s0[:-1, _FZ], {n: v[:-1, _FZ] for n, v in nl.items()}, 0.0, False)
+        )
+        weights = [opt.sigma_ankle_nm] + ([opt.sigma_force_n] if d.has_shear else [])
+        weights.append(opt.sigma_force_n)
+        for (r, s, dnl, _, ankle), w in zip(rows, weights, strict=True):
+            j = np.zeros((r.shape[0], n_par))
+            for i, n in enumerate(REPORT_PARAMETERS[:6]):
+                j[:, i] = r[:, _REGRESSOR_COLUMN[n]]
+            j[:, 6:8] = s
+            for i, n in enumerate(("h_so", "l2")):
+                j[:, 8 + i] = dnl[n]
+            if ankle and opt.estimate_cop_offset:
+                j[:, 10 + k] = -d.normal_n
+            blocks.append(j / w)
+        # the seated knee rest condition
+        j = np.zeros((1, n_par))
+        rr = d.rest_regressor[_MK]
+        for i, n in enumerate(REPORT_PARAMETERS[:6]):
+            j[0, i] = rr[_REGRESSOR_COLUMN[n]]
+        j[0, 6:8] = s0[-1, _MK]
+        for i, n in enumerate(("h_so", "l2")):
+            j[0, 8 + i] = nl[n][-1, _MK]
+        blocks.append(j / opt.sigma_rest_nm)
+    jac = np.vstack(blocks) * _scales(ident, n_rec)
+    keep = [
+        i
+        for i, n in enumerate(names)
+        if (opt.fit_seat or n not in ("c_v", "c_h", "h_so"))
+        and (opt.estimate_cop_offset or not n.startswith("cop_offset"))
+    ]
+    return jac[:, keep], tuple(names[i] for i in keep)
+
+
+def excitation(ident: Identification) -> tuple[float, NDArray[np.float64], list[Direction]]:
+    """Condition number and unexcited directions of the inertial base parameters.
+
+    Parameters
+    ----------
+    ident : Identification
+        An identification.
+
+    Returns
+    -------
+    condition_number : float
+        ``s_max / s_min`` (unit-norm columns).
+    ratios : ndarray
+        ``s_i / s_max``, largest first.
+    unexcited : list of Direction
+        Directions below ``1 / UNEXCITED_CONDITION``.
+    """
+    opt = ident.options
+    cols = [_REGRESSOR_COLUMN[n] for n in EXCITATION_PARAMETERS]
+    blocks = []
+    for d in ident.data:
+        reg = d.excitation_regressor
+        if d.has_shear:
+            blocks += [reg[:, _MA] / opt.sigma_ankle_nm, reg[:, _FX] / opt.sigma_force_n]
+        else:
+            blocks.append((reg[:, _MA] - d.foot.ankle_height * reg[:, _FX]) / opt.sigma_ankle_nm)
+        blocks.append(reg[:, _FZ] / opt.sigma_force_n)
+    a = np.vstack(blocks)[:, cols]
+    a = a / np.linalg.norm(a, axis=0)
+    _, s, vt = np.linalg.svd(a, full_matrices=False)
+    ratios = s / s[0]
+    cond = float(s[0] / s[-1]) if s[-1] > 0.0 else float("inf")
+    unexcited = []
+    for i in np.flatnonzero(ratios < 1.0 / UNEXCITED_CONDITION):
+        v = vt[i]
+        v = v / v[int(np.argmax(np.abs(v)))]
+        order = np.argsort(-np.abs(v))
+        comps = {EXCITATION_PARAMETERS[j]: float(v[j]) for j in order}
+        unexcited.append(Direction(comps, float(ratios[i])))
+    return cond, ratios, unexcited
+
+
+def identifiability(ident: Identification) -> Identifiability:
+    """Compute the identifiability report of an identification.
+
+    Parameters
+    ----------
+    ident : Identification
+        The result of :func:`orthosis.calibration.identify`.
+
+    Returns
+    -------
+    Identifiability
+        Condition number, unexcited directions, formal uncertainty from the data alone.
+    """
+    cond, ratios, unexcited = excitation(ident)
+    jac, names = jacobian(ident)
+    opt = ident.options
+    weights = {
+        "ankle_nm": opt.sigma_ankle_nm,
+        "normal_n": opt.sigma_force_n,
+        "shear_n": opt.sigma_force_n,
+    }
+    kinds = [k for k in weights if k in ident.residual_rms]
+    variance = sum((ident.residual_rms[k] / weights[k]) ** 2 for k in kinds) / max(len(kinds), 1)
+    c = variance / ident.independent_fraction
+    cov = c * np.linalg.pinv(jac.T @ jac, rcond=1e-12)
+    scales = dict(zip(names, _scales(ident, len(ident.data)), strict=False))
+    weak = {n for d in unexcited for n, v in d.components.items() if abs(v) >= 0.5}
+    std = {}
+    for j, n in enumerate(names):
+        rel = float(np.sqrt(max(cov[j, j], 0.0)))
+        if n in weak:
+            std[n] = float("inf")
+        elif n.startswith("cop_offset") or n == "h_so":
+            std[n] = rel * scales[n]
+        else:
+            std[n] = rel
+    return Identifiability(cond, ratios, unexcited, std, names)
+
+
+@dataclass(frozen=True)
+class BiasCheck:
+    """Two identifications of the same wearer compared.
+
+    Attributes
+    ----------
+    recordings : tuple of str
+        The two recordings' names.
+    relative : dict
+        Base parameter name to ``(b - a) / a``.
+    lengths_m : dict
+        ``l1``, ``l2``, ``h_so`` to ``b - a``, m.
+    cop_offsets_m : tuple of float
+        Each recording's CoP offset, m.
+    flagged : list of str
+        What disagrees beyond the limits, one line each.
+    """
+
+    recordings: tuple[str, str]
+    relative: dict[str, float]
+    lengths_m: dict[str, float]
+    cop_offsets_m: tuple[float, float]
+    flagged: list[str]
+
+    @property
+    def consistent(self) -> bool:
+        """True when nothing was flagged."""
+        return not self.flagged
+
+    def to_dict(self) -> dict[str, Any]:
+        """Return the check as plain data."""
+        return {
+            "recordings": list(self.recordings),
+            "relative": dict(self.relative),
+            "lengths_m": dict(self.lengths_m),
+            "cop_offsets_m": list(self.cop_offsets_m),
+            "flagged": list(self.flagged),
+            "consistent": self.consistent,
+        }
+
+
+def bias_check(a: Identification, b: Identification) -> BiasCheck:
+    """Compare two identifications of the same wearer from different recordings.
+
+    Parameters
+    ----------
+    a, b : Identification
+        Each from one recording.
+
+    Returns
+    -------
+    BiasCheck
+        The disagreements and what is flagged.
+    """
+    rel = {
+        n: (b.base_parameters[n] - a.base_parameters[n]) / a.base_parameters[n]
+        for n in IDENTIFIED_BASE
+    }
+    lengths = {n: b.values[n] - a.values[n] for n in ("l1", "l2", "h_so")}
+    flagged = [
+        f"{n} differs by {100 * r:+.1f} % (limit {100 * BIAS_REL_LIMIT:.0f} %)"
+        for n, r in rel.items()
+        if abs(r) > BIAS_REL_LIMIT
+    ]
+    for n in ("l1", "l2"):
+        if abs(lengths[n]) > BIAS_LENGTH_LIMIT_M:
+            flagged.append(
+                f"{n} differs by {1e3 * lengths[n]:+.1f} mm "
+                f"(limit {1e3 * BIAS_LENGTH_LIMIT_M:.0f} mm)"
+            )
+    if abs(lengths["h_so"]) > BIAS_SEAT_OFF_LIMIT_M:
+        flagged.append(
+            f"h_so differs by {1e3 * lengths['h_so']:+.1f} mm "
+            f"(limit {1e3 * BIAS_SEAT_OFF_LIMIT_M:.0f} mm)"
+        )
+    return BiasCheck(
+        recordings=(a.recordings[0], b.recordings[0]),
+        relative=rel,
+        lengths_m=lengths,
+        cop_offsets_m=(a.cop_offsets_m[0], b.cop_offsets_m[0]),
+        flagged=flagged,
+    )
+
+
+def _fmt(name: str, value: float) -> str:
+    unit = UNITS.get(name.split("[")[0], "")
+    if unit == "m":
+        return f"{1e3 * value:.1f} mm"
+    return f"{value:.5g} {unit}"
