@@ -32,18 +32,22 @@ recordings, not what they share.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
-from orthosis._core import Model
+from orthosis._core import BodyParams, Model
 from orthosis.calibration.data import CalibrationData
 from orthosis.calibration.identify import (
+    BASE_PARAMETER_NAMES,
+    BASE_PARAMETER_UNITS,
     IDENTIFIED_BASE,
     UNITS,
     Identification,
+    base_parameters,
 )
 
 #: A direction of the base parameters is unexcited when its singular value is below the largest
@@ -408,8 +412,86 @@ def bias_check(a: Identification, b: Identification) -> BiasCheck:
     )
 
 
-def _fmt(name: str, value: float) -> str:
-    unit = UNITS.get(name.split("[")[0], "")
-    if unit == "m":
-        return f"{1e3 * value:.1f} mm"
-    return f"{value:.5g} {unit}"
+def format_identification(
+    ident: Identification,
+    report: Identifiability,
+    bias: BiasCheck | None = None,
+    truth: BodyParams | None = None,
+) -> str:
+    """The text ``orthosis calibrate`` prints: values, identifiability, warnings.
+
+    Parameters
+    ----------
+    ident : Identification
+        The identification.
+    report : Identifiability
+        Its report.
+    bias : BiasCheck, optional
+        The bias check.
+    truth : BodyParams, optional
+        The true body (simulations only): adds the errors.
+
+    Returns
+    -------
+    str
+        Lines ending with a newline.
+    """
+    lines = [f"calibration from {', '.join(ident.recordings)}"]
+    true_base = base_parameters(truth) if truth is not None else None
+    lines.append("base parameters (what the estimators use):")
+    for n in IDENTIFIED_BASE:
+        v = ident.base_parameters[n]
+        unit = BASE_PARAMETER_UNITS[BASE_PARAMETER_NAMES.index(n)]
+        std = report.std_rel.get(n, float("nan"))
+        std_text = "set by the prior" if math.isinf(std) else f"+-{100 * std:.2f} % (noise)"
+        extra = ""
+        if true_base is not None:
+            extra = f"   error {100 * (v / true_base[n] - 1.0):+.2f} %"
+        lines.append(f"  {n:<4} {v:>12.5g} {unit:<7} {std_text}{extra}")
+    lines.append("lengths, seat, offsets:")
+    for n in ("l1", "l2"):
+        v = ident.values[n]
+        extra = f"   error {1e3 * (v - getattr(truth, n)):+.2f} mm" if truth is not None else ""
+        lines.append(f"  {n:<4} {1e3 * v:>10.1f} mm{extra}")
+    c_v, c_h, h_so = ident.seat_law
+    lines.append(f"  seat c_v {c_v:.5g} N/m^2, c_h {c_h:.5g} N/m^2, h_SO {1e3 * h_so:.1f} mm")
+    for name, off in zip(ident.recordings, ident.cop_offsets_m, strict=True):
+        lines.append(f"  CoP offset {1e3 * off:+.2f} mm ({name})")
+    pose = np.degrees([ident.body.phi1_0, ident.body.phi2_0])
+    lines.append(f"  seated pose ({pose[0]:.2f}, {pose[1]:.2f}) deg")
+    lines.append("individual masses and inertias (fragile: differences of large numbers):")
+    lines.append(
+        "  "
+        + ", ".join(f"{n} {ident.values[n]:.4g} {UNITS[n]}" for n in ("m1", "m2", "m3", "j1", "j2"))
+    )
+    rms = ", ".join(f"{k} {v:.3g}" for k, v in ident.residual_rms.items())
+    lines.append(f"residual RMS: {rms}")
+    lines.append(
+        f"identifiability: condition number {report.condition_number:.3g} "
+        f"(unexcited below 1/{UNEXCITED_CONDITION:g} of the strongest direction)"
+    )
+    for d in report.unexcited:
+        lines.append(f"  warning: unexcited direction {d.describe()}")
+    if report.all_excited:
+        lines.append("  every base parameter is excited by the recording")
+    for off, name in zip(ident.cop_offsets_m, ident.recordings, strict=True):
+        if abs(off) > 0.005:
+            lines.append(
+                f"  warning: CoP offset {1e3 * off:+.1f} mm in {name}: check the insole's "
+                "position against the ankle (estimated, so the parameters are not biased by it)"
+            )
+    for note in ident.notes:
+        lines.append(f"  note: {note}")
+    if bias is not None:
+        lines.append(f"bias check ({bias.recordings[0]} against {bias.recordings[1]}):")
+        worst = max(bias.relative, key=lambda k: abs(bias.relative[k]))
+        lines.append(
+            f"  largest disagreement {worst} {100 * bias.relative[worst]:+.2f} %, l1 "
+            f"{1e3 * bias.lengths_m['l1']:+.2f} mm, l2 {1e3 * bias.lengths_m['l2']:+.2f} mm, "
+            f"h_SO {1e3 * bias.lengths_m['h_so']:+.2f} mm"
+        )
+        for f in bias.flagged:
+            lines.append(f"  warning: {f}: a bias (CoP offset, foot geometry, model error)")
+        if bias.consistent:
+            lines.append("  consistent")
+    return "\n".join(lines) + "\n"

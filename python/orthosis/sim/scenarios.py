@@ -102,6 +102,9 @@ DEFAULTS: dict[str, Any] = {
         "angle_quantum_rad": 0.0,
         "force_quantum_n": 0.0,
         "insole_rate_hz": 1000.0,
+        "knee_axis_offset_m": [0.0, 0.0],
+        "thigh_cuff_m": 0.2,
+        "foot_roll_radius_m": 0.0,
     },
     "estimator": {
         "body": "reference",
@@ -111,6 +114,8 @@ DEFAULTS: dict[str, Any] = {
         "seat_clearance_m": 0.08,
         "grf_shear": True,
         "grf_inertia": False,
+        "model_shear": False,
+        "model_shear_cutoff_hz": 15.0,
         "seat_calibration": False,
         "calibration_samples": 50,
     },
@@ -384,6 +389,8 @@ class Scenario:
             grf_inertia=e["grf_inertia"],
             seat_calibration=e["seat_calibration"],
             calibration_samples=e["calibration_samples"],
+            model_shear=e["model_shear"],
+            model_shear_cutoff_hz=e["model_shear_cutoff_hz"],
         )
 
     def to_toml(self) -> str:

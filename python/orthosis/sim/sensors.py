@@ -60,6 +60,20 @@ class SensorSettings:
     insole_rate_hz : float
         Insole sample rate in Hz; below the 1 kHz bus rate each value is held until the next one
         (must divide the bus rate).
+    knee_axis_offset_m : list of float
+        A structural error of the estimators' model (the honest limits of
+        :mod:`orthosis.calibration`): the orthosis's knee hinge sits this far from the anatomical
+        knee, ``[along the shank toward the hip, normal to it toward the front]`` in m, and its
+        thigh bar reaches the thigh at a cuff ``thigh_cuff_m`` above the knee; the knee encoder
+        reads the angle between the shank and that bar, not the knee's flexion. ``[0, 0]``: the
+        hinge is on the knee's axis.
+    thigh_cuff_m : float
+        Distance of the orthosis's thigh cuff from the anatomical knee along the thigh, m.
+    foot_roll_radius_m : float
+        A structural error of the estimators' model (a foot that is not fixed at the ankle): the
+        ankle moves over the sole as the shank rotates, by this radius times the change of
+        ``phi1`` since the first sample, so the insole's centre of pressure relative to the ankle
+        is off by that much (m). 0: the foot is fixed.
     """
 
     angle_noise_rad: float = 0.0
@@ -72,6 +86,9 @@ class SensorSettings:
     angle_quantum_rad: float = 0.0
     force_quantum_n: float = 0.0
     insole_rate_hz: float = 1000.0
+    knee_axis_offset_m: tuple[float, float] | list[float] = (0.0, 0.0)
+    thigh_cuff_m: float = 0.2
+    foot_roll_radius_m: float = 0.0
 
     def __post_init__(self) -> None:
         for name in (
@@ -90,6 +107,37 @@ class SensorSettings:
                 raise ConfigError(f"sensors.{name} must be finite")
         if not (math.isfinite(self.insole_rate_hz) and self.insole_rate_hz > 0.0):
             raise ConfigError(f"sensors.insole_rate_hz must be > 0, got {self.insole_rate_hz}")
+        offset = tuple(self.knee_axis_offset_m)
+        if len(offset) != 2 or not all(math.isfinite(v) for v in offset):
+            raise ConfigError(f"sensors.knee_axis_offset_m must be 2 finite numbers, got {offset}")
+        if not (math.isfinite(self.thigh_cuff_m) and self.thigh_cuff_m > 0.0):
+            raise ConfigError(f"sensors.thigh_cuff_m must be > 0, got {self.thigh_cuff_m}")
+        if not math.isfinite(self.foot_roll_radius_m):
+            raise ConfigError("sensors.foot_roll_radius_m must be finite")
+
+    def hinge_thigh_angle(self, phi1: float, phi2: float) -> float:
+        """The thigh angle the knee encoder sees through an offset hinge, rad.
+
+        Parameters
+        ----------
+        phi1, phi2 : float
+            True shank and thigh angles, rad.
+
+        Returns
+        -------
+        float
+            Angle of the orthosis's thigh bar (hinge to cuff) from the horizontal, rad; `phi2`
+            when the hinge is on the knee's axis.
+        """
+        along, normal = self.knee_axis_offset_m
+        if along == 0.0 and normal == 0.0:
+            return phi2
+        # hinge = knee + along u1 + normal n1 (u1 along the shank, n1 its normal toward -x, the
+        # front); cuff = knee + thigh_cuff u2
+        c1, s1 = math.cos(phi1), math.sin(phi1)
+        dx = self.thigh_cuff_m * math.cos(phi2) - along * c1 + normal * s1
+        dz = self.thigh_cuff_m * math.sin(phi2) - along * s1 - normal * c1
+        return math.atan2(dz, dx)
 
     def cop_offset(self, time_s: NDArray[np.float64]) -> NDArray[np.float64]:
         """Compute the offset added to ``s_CoP`` at each instant, m.
@@ -206,6 +254,7 @@ class SensorStream:
             )
         self._count = 0
         self._insole = (0.0, 0.0, 0.0, 0.0)
+        self._phi1_start: float | None = None
 
     def read(
         self, time_us: int, q: ArrayLike, ground_force_n: ArrayLike, cop_m: float
@@ -233,10 +282,16 @@ class SensorStream:
         q_true = np.asarray(q, dtype=np.float64)
         f_true = np.asarray(ground_force_n, dtype=np.float64)
         phi1 = float(q_true[0] + s.angle_noise_rad * e[0])
-        phi2 = float(q_true[1] + s.angle_noise_rad * e[1])
+        phi2 = float(
+            s.hinge_thigh_angle(float(q_true[0]), float(q_true[1])) + s.angle_noise_rad * e[1]
+        )
         fx = float(f_true[0] + s.force_noise_n * e[2]) if s.shear else 0.0
         fz = float(f_true[1] + s.force_noise_n * e[3])
         offset = float(s.cop_offset(np.array([time_us * 1e-6]))[0])
+        if s.foot_roll_radius_m != 0.0:
+            if self._phi1_start is None:
+                self._phi1_start = float(q_true[0])
+            offset += s.foot_roll_radius_m * (float(q_true[0]) - self._phi1_start)
         cop = float(cop_m + s.cop_noise_m * e[4] + offset)
         if self._count % self.hold == 0:
             split = self.foot.split(fx, fz, cop)

@@ -17,6 +17,9 @@ A subject file is TOML; every table is optional::
 
     [estimator]
     seat_calibration = true  # build the seat model from the seated pose measured at start-up
+    # seat = "fitted"        # a seat law given by its coefficients (orthosis calibrate writes it)
+    # seat_law = [62615.4, -1932.5, 0.616]   # c_v (N/m^2), c_h (N/m^2), h_SO (m)
+    # model_shear = true     # without shear sensing, the GRF input takes the model's shear
 
     [svf]
     cutoff_hz = 40.0
@@ -25,7 +28,15 @@ A subject file is TOML; every table is optional::
     process_noise = [1.0, 1.0, 1.0, 1.0, 1e13, 1e13]
     measurement_noise = [100.0, 100.0]
 
-Without ``[anthropometry]`` and ``[body]`` the subject is the paper's Table 1 "Ref." (100 kg).
+    [calibration]            # provenance, written by `orthosis calibrate` (calibration/subject.py)
+    orthosis_version = "0.1.0"
+    date = "2025-01-01T12:00:00+00:00"
+    sources = [{file = "sts.csv", sha256 = "...", samples = 4001, rate_hz = 1000.0}]
+    ...
+
+Without ``[anthropometry]`` and ``[body]`` the subject is the paper's Table 1 "Ref." (100 kg). A
+file written by ``orthosis calibrate`` has ``[body]``, ``[foot]``, ``[estimator]`` and
+``[calibration]``; :func:`orthosis.calibration.check_subject` is what the node applies to it.
 """
 
 from __future__ import annotations
@@ -51,13 +62,34 @@ _SECTIONS: dict[str, tuple[str, ...]] = {
     "estimator": (
         "seat",
         "seat_clearance_m",
+        "seat_law",
         "grf_shear",
         "grf_inertia",
+        "model_shear",
+        "model_shear_cutoff_hz",
         "seat_calibration",
         "calibration_samples",
     ),
     "svf": ("cutoff_hz",),
     "observer": ("process_noise", "measurement_noise"),
+    "calibration": (
+        "orthosis_version",
+        "date",
+        "sources",
+        "method",
+        "prior",
+        "base_parameters",
+        "lengths_m",
+        "seat_law",
+        "cop_offsets_m",
+        "residual_rms",
+        "condition_number",
+        "unexcited",
+        "prior_accepted",
+        "std_rel",
+        "bias_check",
+        "notes",
+    ),
 }
 
 
@@ -74,8 +106,14 @@ class SubjectSpec:
     foot : dict
         Insole geometry overrides (keys of the scenario ``[foot]`` table).
     estimator : dict
-        Estimator options (seat, seat_clearance_m, grf_shear, grf_inertia, seat_calibration,
-        calibration_samples, cutoff_hz, process_noise, measurement_noise).
+        Estimator options (seat, seat_clearance_m, seat_law, grf_shear, grf_inertia, model_shear,
+        model_shear_cutoff_hz, seat_calibration, calibration_samples, cutoff_hz, process_noise,
+        measurement_noise).
+    calibration : dict or None
+        The ``[calibration]`` table (provenance and identifiability) of a file written by
+        ``orthosis calibrate``; None for a file without it.
+    source : str
+        Where the spec was read from ("" when built in code).
     """
 
     body_mass_kg: float | None = None
@@ -83,6 +121,8 @@ class SubjectSpec:
     body: dict[str, float] = field(default_factory=dict)
     foot: dict[str, float] = field(default_factory=dict)
     estimator: dict[str, Any] = field(default_factory=dict)
+    calibration: dict[str, Any] | None = None
+    source: str = ""
 
     def body_and_foot(self) -> tuple[BodyParams, FootParams]:
         """Build the estimators' body and foot parameters."""
@@ -133,6 +173,18 @@ class SubjectSpec:
         """
         body, foot = self.body_and_foot()
         e = {**DEFAULTS["estimator"], **DEFAULTS["svf"], **DEFAULTS["observer"], **self.estimator}
+        law = e.get("seat_law")
+        if law is not None:
+            if not (
+                isinstance(law, list | tuple)
+                and len(law) == 3
+                and all(isinstance(v, int | float) and not isinstance(v, bool) for v in law)
+            ):
+                raise ConfigError(
+                    f"{self.source or 'subject'}: estimator.seat_law must be "
+                    f"[c_v, c_h, h_SO], got {law!r}"
+                )
+            law = (float(law[0]), float(law[1]), float(law[2]))
         return EstimatorConfig(
             body=body,
             foot=foot,
@@ -146,6 +198,9 @@ class SubjectSpec:
             grf_inertia=e["grf_inertia"],
             seat_calibration=e["seat_calibration"],
             calibration_samples=e["calibration_samples"],
+            seat_law=law,
+            model_shear=bool(e["model_shear"]),
+            model_shear_cutoff_hz=float(e["model_shear_cutoff_hz"]),
         )
 
 
@@ -181,10 +236,13 @@ def load_subject(path: Path) -> SubjectSpec:
                 )
     a = table.get("anthropometry", {})
     estimator = {**table.get("estimator", {}), **table.get("svf", {}), **table.get("observer", {})}
+    calibration = table.get("calibration")
     return SubjectSpec(
         body_mass_kg=a.get("body_mass_kg"),
         height_m=a.get("height_m"),
         body=dict(table.get("body", {})),
         foot=dict(table.get("foot", {})),
         estimator=estimator,
+        calibration=None if calibration is None else dict(calibration),
+        source=str(path),
     )
