@@ -26,7 +26,7 @@ def _top_level_imports(path: Path) -> set[str]:
 
 
 def test_commands_are_the_explicit_list_one_module_each() -> None:
-    assert [c.name for c in orthosis.cli.COMMANDS] == ["simulate", "estimate", "node"]
+    assert [c.name for c in orthosis.cli.COMMANDS] == ["simulate", "estimate", "calibrate", "node"]
     for command in orthosis.cli.COMMANDS:
         module = sys.modules[f"orthosis.cli.{command.name}"]
         assert module.COMMAND is command
@@ -35,7 +35,7 @@ def test_commands_are_the_explicit_list_one_module_each() -> None:
 def test_no_command_module_imports_the_package_or_another_command() -> None:
     """The commands import only the plumbing (orthosis.cli.app): no cycle with the package."""
     modules = sorted(p for p in CLI_DIR.glob("*.py") if p.name != "__init__.py")
-    assert {p.stem for p in modules} >= {"app", "simulate", "estimate", "node"}
+    assert {p.stem for p in modules} >= {"app", "simulate", "estimate", "calibrate", "node"}
     for path in modules:
         cli_imports = {m for m in _top_level_imports(path) if m.startswith("orthosis.cli")}
         assert cli_imports <= {"orthosis.cli.app"} | {
@@ -46,7 +46,7 @@ def test_no_command_module_imports_the_package_or_another_command() -> None:
 
 
 def test_each_command_module_imports_alone_in_a_fresh_interpreter() -> None:
-    for name in ("app", "simulate", "estimate", "node"):
+    for name in ("app", "simulate", "estimate", "calibrate", "node"):
         proc = subprocess.run(
             [sys.executable, "-c", f"import orthosis.cli.{name}"],
             capture_output=True,
@@ -74,4 +74,4 @@ def test_old_node_cli_import_path_still_works() -> None:
 
     assert orthosis.node_cli.COMMAND is orthosis.cli.node.COMMAND
     assert orthosis.node_cli.register_node_command() is orthosis.cli.node.COMMAND
-    assert [c.name for c in orthosis.cli.COMMANDS] == ["simulate", "estimate", "node"]
+    assert [c.name for c in orthosis.cli.COMMANDS] == ["simulate", "estimate", "calibrate", "node"]

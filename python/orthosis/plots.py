@@ -11,6 +11,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
+from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 
 from orthosis.metrics import METRIC_NAMES
@@ -46,23 +47,47 @@ def _save(fig: Figure, stem: Path) -> list[Path]:
     return paths
 
 
-def scenario_figure(result: ScenarioResult) -> Figure:
+def scenario_figure(result: ScenarioResult, calibrated: ScenarioResult | None = None) -> Figure:
     """Plot the knee torques of one scenario over time, and their errors below.
 
     Parameters
     ----------
     result : ScenarioResult
         A scenario run.
+    calibrated : ScenarioResult, optional
+        The same scenario with the identified model (``simulate --calibrate``): drawn in a second
+        column beside `result`, on the same axes.
 
     Returns
     -------
     matplotlib.figure.Figure
-        Two panels sharing the time axis; seat-off (dashed) and the CoP step (dotted) marked.
+        Two panels sharing the time axis (per column); seat-off (dashed) and the CoP step (dotted)
+        marked.
     """
+    if calibrated is None:
+        fig = Figure(figsize=(8.0, 6.0), layout="constrained")
+        top, bottom = fig.subplots(2, 1, sharex=True, height_ratios=[2.0, 1.0])
+        _draw_scenario(result, top, bottom)
+        title = f"{result.scenario.name}"
+        if result.scenario.figure:
+            title += f" (paper {result.scenario.figure})"
+        top.set_title(title)
+        return fig
+    fig = Figure(figsize=(13.0, 6.0), layout="constrained")
+    axes = fig.subplots(2, 2, sharex=True, sharey="row", height_ratios=[2.0, 1.0])
+    _draw_scenario(result, axes[0, 0], axes[1, 0])
+    _draw_scenario(calibrated, axes[0, 1], axes[1, 1])
+    paper = f" (paper {result.scenario.figure})" if result.scenario.figure else ""
+    axes[0, 0].set_title(f"{result.scenario.name}{paper}: the estimators' assumed model")
+    axes[0, 1].set_title(f"{result.scenario.name}: identified model (calibrated)")
+    axes[0, 1].set_ylabel("")
+    axes[1, 1].set_ylabel("")
+    return fig
+
+
+def _draw_scenario(result: ScenarioResult, top: Axes, bottom: Axes) -> None:
     t = result.truth.time_s
     ref = result.truth.torque_nm[:, 1]
-    fig = Figure(figsize=(8.0, 6.0), layout="constrained")
-    top, bottom = fig.subplots(2, 1, sharex=True, height_ratios=[2.0, 1.0])
     top.plot(t, ref, **STYLES["reference"])
     for name in ("ID", "GRF", "OBS"):
         top.plot(t, result.knee_estimate(name), **STYLES[name])
@@ -94,15 +119,12 @@ def scenario_figure(result: ScenarioResult) -> Figure:
     bottom.set_ylabel("error (N m)")
     bottom.set_xlabel("time (s)")
     bottom.set_xlim(float(t[0]), float(t[-1]))
-    title = f"{result.scenario.name}"
-    if result.scenario.figure:
-        title += f" (paper {result.scenario.figure})"
-    top.set_title(title)
     top.legend(loc="upper right", fontsize=8)
-    return fig
 
 
-def save_scenario_figure(result: ScenarioResult, out_dir: Path) -> list[Path]:
+def save_scenario_figure(
+    result: ScenarioResult, out_dir: Path, calibrated: ScenarioResult | None = None
+) -> list[Path]:
     """Write the scenario's figure as ``OUT_DIR/NAME.png`` and ``.svg``.
 
     Parameters
@@ -111,13 +133,15 @@ def save_scenario_figure(result: ScenarioResult, out_dir: Path) -> list[Path]:
         A scenario run.
     out_dir : pathlib.Path
         Output directory (created if missing).
+    calibrated : ScenarioResult, optional
+        The calibrated run, drawn beside it.
 
     Returns
     -------
     list of pathlib.Path
         The files written.
     """
-    return _save(scenario_figure(result), Path(out_dir) / result.scenario.name)
+    return _save(scenario_figure(result, calibrated), Path(out_dir) / result.scenario.name)
 
 
 def monte_carlo_figure(result: MonteCarloResult) -> Figure:
@@ -133,17 +157,22 @@ def monte_carlo_figure(result: MonteCarloResult) -> Figure:
     matplotlib.figure.Figure
         Six panels; boxes span p25-p75, whiskers p5-p95, the line is the median.
     """
-    fig = Figure(figsize=(10.0, 6.0), layout="constrained")
+    fig = Figure(figsize=(10.0 if result.calibrated is None else 13.0, 6.0), layout="constrained")
     axes = np.asarray(fig.subplots(2, 3)).ravel()
     names = list(result.values)
     for ax, metric in zip(axes, METRIC_NAMES, strict=True):
         data = [result.values[name][metric] for name in names]
-        ax.boxplot(data, tick_labels=names, whis=(5, 95), showfliers=True)
+        labels = list(names)
+        if result.calibrated is not None:
+            data += [result.calibrated[name][metric] for name in names]
+            labels += [f"{name}\ncal." for name in names]
+        ax.boxplot(data, tick_labels=labels, whis=(5, 95), showfliers=True)
         ax.set_title(_METRIC_LABELS[metric], fontsize=9)
         ax.grid(True, axis="y", alpha=0.3)
+    cal = "" if result.calibrated is None else "; cal.: each model as the prior of a calibration"
     fig.suptitle(
         f"Monte Carlo: {result.draws} estimator models, masses/inertias/lengths "
-        f"U(0.8, 1.2) x Ref., scenario {result.scenario.name}, seed {result.seed}",
+        f"U(0.8, 1.2) x Ref., scenario {result.scenario.name}, seed {result.seed}{cal}",
         fontsize=10,
     )
     return fig

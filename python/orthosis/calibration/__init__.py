@@ -37,12 +37,14 @@ from orthosis.calibration.report import (
     BiasCheck,
     Identifiability,
     bias_check,
+    format_bias,
     format_identification,
     identifiability,
 )
 from orthosis.calibration.subject import (
     SubjectError,
     check_subject,
+    subject_config,
     subject_table,
     write_subject,
 )
@@ -61,9 +63,11 @@ __all__ = [
     "base_parameters",
     "bias_check",
     "check_subject",
+    "format_bias",
     "format_identification",
     "identifiability",
     "identify",
+    "subject_config",
     "subject_table",
     "write_subject",
 ]

@@ -415,7 +415,6 @@ def bias_check(a: Identification, b: Identification) -> BiasCheck:
 def format_identification(
     ident: Identification,
     report: Identifiability,
-    bias: BiasCheck | None = None,
     truth: BodyParams | None = None,
 ) -> str:
     """The text ``orthosis calibrate`` prints: values, identifiability, warnings.
@@ -426,8 +425,6 @@ def format_identification(
         The identification.
     report : Identifiability
         Its report.
-    bias : BiasCheck, optional
-        The bias check.
     truth : BodyParams, optional
         The true body (simulations only): adds the errors.
 
@@ -482,16 +479,32 @@ def format_identification(
             )
     for note in ident.notes:
         lines.append(f"  note: {note}")
-    if bias is not None:
-        lines.append(f"bias check ({bias.recordings[0]} against {bias.recordings[1]}):")
-        worst = max(bias.relative, key=lambda k: abs(bias.relative[k]))
-        lines.append(
-            f"  largest disagreement {worst} {100 * bias.relative[worst]:+.2f} %, l1 "
-            f"{1e3 * bias.lengths_m['l1']:+.2f} mm, l2 {1e3 * bias.lengths_m['l2']:+.2f} mm, "
-            f"h_SO {1e3 * bias.lengths_m['h_so']:+.2f} mm"
-        )
-        for f in bias.flagged:
-            lines.append(f"  warning: {f}: a bias (CoP offset, foot geometry, model error)")
-        if bias.consistent:
-            lines.append("  consistent")
+    return "\n".join(lines) + "\n"
+
+
+def format_bias(check: BiasCheck) -> str:
+    """The bias check's lines of the printed report.
+
+    Parameters
+    ----------
+    check : BiasCheck
+        One check.
+
+    Returns
+    -------
+    str
+        Lines ending with a newline.
+    """
+    worst = max(check.relative, key=lambda k: abs(check.relative[k]))
+    lines = [
+        f"bias check ({check.recordings[0]} against {check.recordings[1]}, each alone): largest "
+        f"disagreement {worst} {100 * check.relative[worst]:+.2f} %, l1 "
+        f"{1e3 * check.lengths_m['l1']:+.2f} mm, l2 {1e3 * check.lengths_m['l2']:+.2f} mm, "
+        f"h_SO {1e3 * check.lengths_m['h_so']:+.2f} mm"
+    ]
+    lines += [
+        f"  warning: {f}: a bias (CoP offset, foot geometry, model error)" for f in check.flagged
+    ]
+    if check.consistent:
+        lines.append("  consistent")
     return "\n".join(lines) + "\n"

@@ -19,7 +19,7 @@ from orthosis._core import BodyParams
 from orthosis.calibration.data import CalibrationData, Smoothing
 from orthosis.calibration.identify import Identification, Options, Prior, identify
 from orthosis.sim.plant import PlantRecord
-from orthosis.sim.runner import ScenarioResult, estimate, score, sense, simulate_truth
+from orthosis.sim.runner import ScenarioResult, run_scenario, sense, simulate_truth
 from orthosis.sim.scenarios import Scenario, load_scenario
 
 
@@ -135,21 +135,10 @@ def run_calibrated(
     ScenarioResult
         Its run with the identified model (and the model shear where the insole has no shear).
     """
-    if truth is None:
-        truth = simulate_truth(scenario)
-    sensors = sense(scenario, truth)
     config = ident.estimator_config(
         scenario.estimator_config(), has_shear=bool(scenario.table["sensors"]["shear"])
     )
-    estimates, seat_angles = estimate(config, sensors)
-    return ScenarioResult(
-        scenario=scenario,
-        truth=truth,
-        sensors=sensors,
-        estimates=estimates,
-        metrics=score(truth, estimates),
-        seat_angles_rad=seat_angles,
-    )
+    return run_scenario(scenario, truth, config)
 
 
 def calibrate(

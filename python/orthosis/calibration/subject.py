@@ -29,7 +29,7 @@ from typing import Any
 
 import numpy as np
 
-from orthosis._core import BodyParams, FootParams, Model, __version__
+from orthosis._core import BodyParams, EstimatorConfig, FootParams, Model, __version__
 from orthosis.calibration.identify import IDENTIFIED_BASE, Identification, base_parameters
 from orthosis.calibration.report import BiasCheck, Identifiability
 from orthosis.errors import ConfigError, ParameterError
@@ -377,3 +377,56 @@ def _check_seat(spec: SubjectSpec, body: BodyParams, where: str) -> None:
             f"{where}: inconsistent: the seat carries {carried:.0f} N at the seated pose, the "
             f"body above the knee weighs {weight:.0f} N"
         )
+
+
+def subject_config(
+    spec: SubjectSpec | Path, template: EstimatorConfig, *, has_shear: bool = True
+) -> EstimatorConfig:
+    """The estimators' configuration of a subject on top of a scenario's or a node's settings.
+
+    The subject gives the body, the foot, the seat (its form, clearance and fitted law), the GRF
+    options and the model shear; `template` keeps the rest (SVF cut-off, observer noise, dt) unless
+    the subject sets them too.
+
+    Parameters
+    ----------
+    spec : SubjectSpec or pathlib.Path
+        The subject (or its file).
+    template : EstimatorConfig
+        The settings to keep.
+    has_shear : bool
+        Whether the data to estimate have shear sensing.
+
+    Returns
+    -------
+    EstimatorConfig
+        The combined configuration.
+    """
+    if not isinstance(spec, SubjectSpec):
+        spec = load_subject(Path(spec))
+    e = dict(spec.estimator)
+    t = template.to_dict()
+    for key, mine in (
+        ("cutoff_hz", "cutoff_hz"),
+        ("process_noise", "process_noise"),
+        ("measurement_noise", "measurement_noise"),
+    ):
+        e.setdefault(mine, t[key])
+    e.setdefault("seat", t["seat"])
+    e.setdefault("seat_clearance_m", t["seat_clearance"])
+    e.setdefault("grf_inertia", t["grf_inertia"])
+    e.setdefault("calibration_samples", t["calibration_samples"])
+    e.setdefault("seat_calibration", t["seat_calibration"] and e["seat"] != "fitted")
+    e.setdefault("model_shear_cutoff_hz", t["model_shear_cutoff_hz"])
+    if e["seat"] == "fitted":
+        e["seat_calibration"] = False
+    merged = SubjectSpec(
+        body_mass_kg=spec.body_mass_kg,
+        height_m=spec.height_m,
+        body=spec.body,
+        foot=spec.foot,
+        estimator=e,
+        calibration=spec.calibration,
+        source=spec.source,
+    )
+    return merged.config(template.dt, has_shear)

@@ -6,6 +6,8 @@ The subcommands are an explicit list, one module per command:
     The paper's experiments (table, figures, ``OUT/metrics.json``) or a Monte Carlo study.
 ``orthosis estimate`` (:mod:`orthosis.cli.estimate`)
     The three estimators over a recorded CSV file.
+``orthosis calibrate`` (:mod:`orthosis.cli.calibrate`)
+    Identify the wearer's model from calibration recordings; write a subject file.
 ``orthosis node`` (:mod:`orthosis.cli.node`)
     The estimator node on a CAN bus.
 
@@ -23,7 +25,7 @@ from __future__ import annotations
 import argparse
 from collections.abc import Sequence
 
-from orthosis.cli import estimate, node, simulate
+from orthosis.cli import calibrate, estimate, node, simulate
 from orthosis.cli.app import EXIT_USAGE, Command, CommandLine, UsageError, module_command
 
 __all__ = [
@@ -41,7 +43,7 @@ __all__ = [
 CLI = CommandLine(
     "orthosis",
     "Knee-torque estimation for active knee orthoses (ID, GRF, EKF observer).",
-    [simulate.COMMAND, estimate.COMMAND, node.COMMAND],
+    [simulate.COMMAND, estimate.COMMAND, calibrate.COMMAND, node.COMMAND],
 )
 
 #: The subcommands, in ``--help`` order.

@@ -5,6 +5,15 @@ scenario file), prints the metrics table, writes one figure per scenario (PNG an
 ``OUT/metrics.json``; ``--json`` prints the same JSON to stdout. ``--monte-carlo N`` runs the
 robustness study instead (``OUT/monte-carlo.json`` and a box plot). Heavy imports (the simulator,
 matplotlib) happen inside :func:`run`, so ``orthosis --help`` stays quick.
+
+``--calibrate [NAME|PATH]`` (beyond the paper, docs/calibration.md) first runs a calibration
+recording of each scenario's wearer (the packaged ``calibration`` scenario by default: another
+motion, seed and speed), identifies the model from it (:mod:`orthosis.calibration`) and evaluates
+the scenario with the identified model too: the JSON keeps ``estimators`` as it is (so
+``--check-claims`` judges the paper's claims as before) and adds ``estimators_calibrated`` with the
+same keys and ``calibration`` (what was identified); the table and the figures show both. With
+``--monte-carlo N`` each drawn model is also the prior of a calibration. ``--subject FILE`` runs
+the estimators with a subject file's model instead of the scenario's.
 """
 
 from __future__ import annotations
@@ -87,6 +96,23 @@ def configure(p: argparse.ArgumentParser) -> None:
         help="robustness study: N estimator models with Table 1's masses, inertias and "
         "lengths off by up to +-20 %% (uniform), against one plant",
     )
+    p.add_argument(
+        "--calibrate",
+        nargs="?",
+        const="calibration",
+        default=None,
+        metavar="NAME|PATH",
+        help="also evaluate with the model identified from a calibration recording of the same "
+        "wearer (default scenario: calibration; or calibration-gentle, or a file): adds "
+        "estimators_calibrated",
+    )
+    p.add_argument(
+        "--subject",
+        type=Path,
+        default=None,
+        metavar="SUBJECT.toml",
+        help="the estimators use this subject file's model (e.g. from `orthosis calibrate`)",
+    )
     p.add_argument("--no-figures", action="store_true", help="skip the figures")
     p.add_argument(
         "--record",
@@ -116,6 +142,12 @@ def _table(doc: dict[str, Any], stream: TextIO) -> None:
         for est, metrics in entry["estimators"].items():
             cells = "".join(f"{metrics[m]:>18.4f}" for m in METRIC_NAMES)
             stream.write(f"{'':<16}{est:<6}{cells}\n")
+        calibrated = entry.get("estimators_calibrated")
+        if calibrated:
+            stream.write(f"{'':<16}calibrated ({entry['calibration']['recording']}):\n")
+            for est, metrics in calibrated.items():
+                cells = "".join(f"{metrics[m]:>18.4f}" for m in METRIC_NAMES)
+                stream.write(f"{'':<16}{est + '*':<6}{cells}\n")
 
 
 def _claims_table(claims: list[dict[str, Any]], stream: TextIO) -> None:
@@ -139,12 +171,19 @@ def _monte_carlo_table(doc: dict[str, Any], stream: TextIO) -> None:
         f"reference peak {mc['reference_peak_nm']:.2f} N m; p5 / p50 / p95\n"
     )
     head = f"{'est.':<6}{'metric':<18}{'p5':>12}{'p50':>12}{'p95':>12}"
+    calibrated = mc.get("estimators_calibrated")
+    if calibrated:
+        head += f"   {'calibrated: p5':>14}{'p50':>12}{'p95':>12}"
     stream.write(head + "\n" + "-" * len(head) + "\n")
     for est, per in mc["estimators"].items():
         for i, m in enumerate(METRIC_NAMES):
             p = per[m]
             label = est if i == 0 else ""
-            stream.write(f"{label:<6}{m:<18}{p['p5']:>12.4f}{p['p50']:>12.4f}{p['p95']:>12.4f}\n")
+            line = f"{label:<6}{m:<18}{p['p5']:>12.4f}{p['p50']:>12.4f}{p['p95']:>12.4f}"
+            if calibrated:
+                c = calibrated[est][m]
+                line += f"   {c['p5']:>14.4f}{c['p50']:>12.4f}{c['p95']:>12.4f}"
+            stream.write(line + "\n")
 
 
 class _ProgressBar:
@@ -197,7 +236,11 @@ def run(args: argparse.Namespace) -> int:
     from orthosis.sim.scenarios import SCENARIO_NAMES, load_scenario
 
     overrides = _parse_overrides(args)
+    if args.subject is not None and args.calibrate is not None:
+        raise UsageError("give --subject or --calibrate, not both")
     if args.monte_carlo is not None:
+        if args.subject is not None:
+            raise UsageError("--monte-carlo draws the estimators' models: no --subject")
         return _run_monte_carlo(args, overrides)
     names: Sequence[str] = SCENARIO_NAMES if args.scenario in (None, "all") else [args.scenario]
     scenarios = [load_scenario(name, overrides, seed=args.seed) for name in names]
@@ -215,21 +258,40 @@ def run(args: argparse.Namespace) -> int:
     doc: dict[str, Any] = {"scenarios": {}}
     figures: list[Path] = []
     plants: dict[str, PlantRecord] = {}  # the four paper scenarios share one plant run
+    identified: dict[str, Any] = {}  # and one calibration, when their sensors agree
     for sc in scenarios:
         log.info("simulating %s", sc.name)
         key = plant_key(sc)
         if key not in plants:
             plants[key] = simulate_truth(sc)
-        result = run_scenario(sc, plants[key])
-        doc["scenarios"][sc.name] = result.to_json()
+        config = None
+        if args.subject is not None:
+            from orthosis.calibration import subject_config
+
+            config = subject_config(
+                args.subject, sc.estimator_config(), has_shear=bool(sc.table["sensors"]["shear"])
+            )
+        result = run_scenario(sc, plants[key], config)
+        entry = result.to_json()
+        calibrated = None
+        if args.calibrate is not None:
+            calibrated, summary = _calibrated(sc, plants[key], args.calibrate, identified)
+            entry["estimators_calibrated"] = {
+                name: m.to_dict() for name, m in calibrated.metrics.items()
+            }
+            entry["calibration"] = summary
+        doc["scenarios"][sc.name] = entry
         if not args.no_figures:
             from orthosis.plots import save_scenario_figure
 
-            figures += save_scenario_figure(result, out)
+            figures += save_scenario_figure(result, out, calibrated)
         if args.record:
             cols = sensor_columns(
                 result.sensors.time_us, result.sensors.samples, result.sensors.valid
             )
+            if not sc.table["sensors"]["shear"]:
+                # an insole without shear sensing has no shear columns
+                del cols["toe_shear_n"], cols["heel_shear_n"]
             cols["reference_ankle_nm"] = result.truth.torque_nm[:, 0]
             cols["reference_knee_nm"] = result.truth.torque_nm[:, 1]
             cols["true_phi1_rad"] = result.truth.q[:, 0]
@@ -256,6 +318,34 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
+def _calibrated(
+    scenario: Any, truth: Any, calibration: str, cache: dict[str, Any]
+) -> tuple[Any, dict[str, Any]]:
+    """The scenario evaluated with the model identified from a calibration of its wearer."""
+    import json as _json
+
+    from orthosis.calibration import identifiability
+    from orthosis.calibration.simulated import calibrate, run_calibrated
+
+    key = _json.dumps(
+        [scenario.table["plant"], scenario.table["foot"], scenario.table["sensors"]["shear"]],
+        sort_keys=True,
+    ) + _json.dumps([calibration, _json.dumps(scenario.estimator_body().to_dict())])
+    if key not in cache:
+        log.info("calibrating the wearer of %s with %s", scenario.name, calibration)
+        run, ident = calibrate(scenario, calibration)
+        cache[key] = (run, ident, identifiability(ident))
+    run, ident, report = cache[key]
+    result = run_calibrated(scenario, ident, truth)
+    summary = {
+        "recording": f"{run.scenario.name} (seed {run.scenario.seed})",
+        "identified": ident.to_dict(),
+        "condition_number": report.condition_number,
+        "unexcited": [d.describe() for d in report.unexcited],
+    }
+    return result, summary
+
+
 def _run_monte_carlo(args: argparse.Namespace, overrides: dict[str, Any]) -> int:
     from orthosis.sim.montecarlo import run_monte_carlo
     from orthosis.sim.scenarios import load_scenario
@@ -267,7 +357,11 @@ def _run_monte_carlo(args: argparse.Namespace, overrides: dict[str, Any]) -> int
     scenario = load_scenario(args.scenario or "mismatch", overrides, seed=args.seed)
     seed = scenario.seed if args.seed is None else args.seed
     result = run_monte_carlo(
-        scenario, args.monte_carlo, seed, progress=_ProgressBar("Monte Carlo", sys.stderr)
+        scenario,
+        args.monte_carlo,
+        seed,
+        progress=_ProgressBar("Monte Carlo", sys.stderr),
+        calibration=args.calibrate,
     )
     out: Path = args.out
     out.mkdir(parents=True, exist_ok=True)

@@ -7,6 +7,12 @@ initial angles (the scenario's) are untouched. The plant is simulated and sensed
 scenario's sensor conditions, by default those of ``mismatch``: no shear, no noise) and the ``N``
 estimator bundles run over the same readings. Each run is one batch call into the core, a few
 milliseconds, so 200 draws take seconds on one core and no worker processes are needed.
+
+With ``calibration`` (``orthosis simulate --monte-carlo N --calibrate``) each drawn model is also
+the prior of an identification from one calibration recording of the same plant
+(:mod:`orthosis.calibration.simulated`, simulated once), and the identified model is evaluated on
+the same readings: :attr:`MonteCarloResult.calibrated` holds those metrics, so the distributions
+with and without calibration come from the same draws.
 """
 
 from __future__ import annotations
@@ -48,6 +54,11 @@ class MonteCarloResult:
         ``values[estimator][metric]`` is the ``(N,)`` array of that metric over the draws.
     truth : PlantRecord
         The one plant run.
+    calibrated : dict or None
+        As :attr:`values` for the models identified with each draw as the prior (None without
+        calibration).
+    calibration : str
+        The calibration scenario ("" without).
     """
 
     scenario: Scenario
@@ -55,6 +66,8 @@ class MonteCarloResult:
     factors: NDArray[np.float64]
     values: dict[str, dict[str, NDArray[np.float64]]]
     truth: PlantRecord
+    calibrated: dict[str, dict[str, NDArray[np.float64]]] | None = None
+    calibration: str = ""
 
     @property
     def draws(self) -> int:
@@ -68,9 +81,18 @@ class MonteCarloResult:
             for name, per in self.values.items()
         }
 
+    def summary_calibrated(self) -> dict[str, dict[str, dict[str, float]]] | None:
+        """As :meth:`summary` for the calibrated models (None without calibration)."""
+        if self.calibrated is None:
+            return None
+        return {
+            name: {metric: percentiles(v) for metric, v in per.items()}
+            for name, per in self.calibrated.items()
+        }
+
     def to_json(self) -> dict[str, Any]:
         """Return the ``monte-carlo.json`` document's ``monte_carlo`` entry."""
-        return {
+        doc: dict[str, Any] = {
             "scenario": self.scenario.name,
             "draws": self.draws,
             "seed": self.seed,
@@ -79,6 +101,11 @@ class MonteCarloResult:
             "reference_peak_nm": self.truth.reference_peak_nm,
             "estimators": self.summary(),
         }
+        cal = self.summary_calibrated()
+        if cal is not None:
+            doc["calibration"] = self.calibration
+            doc["estimators_calibrated"] = cal
+        return doc
 
 
 def draw_bodies(
@@ -117,6 +144,7 @@ def run_monte_carlo(
     draws: int,
     seed: int,
     progress: Callable[[int, int], None] | None = None,
+    calibration: str | None = None,
 ) -> MonteCarloResult:
     """Run the robustness study.
 
@@ -131,6 +159,9 @@ def run_monte_carlo(
         Seed of the parameter draws (the sensor noise uses the scenario's seed).
     progress : callable, optional
         Called as ``progress(done, total)`` after each draw.
+    calibration : str, optional
+        A calibration scenario (``"calibration"``): each draw is also the prior of an
+        identification from it, and the identified model is evaluated too.
 
     Returns
     -------
@@ -143,13 +174,38 @@ def run_monte_carlo(
     sensors = sense(scenario, truth)
     bodies, factors = draw_bodies(scenario.estimator_body(), draws, seed)
     values = {name: {m: np.empty(draws) for m in METRIC_NAMES} for name in ESTIMATORS}
+    calibrated = None
+    if calibration is not None:
+        from orthosis.calibration.identify import identify
+        from orthosis.calibration.simulated import (
+            calibration_scenario,
+            prior_for,
+            record_calibration,
+        )
+
+        run = record_calibration(calibration_scenario(scenario, calibration))
+        calibrated = {name: {m: np.empty(draws) for m in METRIC_NAMES} for name in ESTIMATORS}
+        has_shear = bool(scenario.table["sensors"]["shear"])
     for i, body in enumerate(bodies):
         estimates, _ = estimate(scenario.estimator_config(body), sensors)
         for name, metrics in score(truth, estimates).items():
             for metric, value in metrics.to_dict().items():
                 values[name][metric][i] = value
+        if calibrated is not None:
+            ident = identify(run.data, prior_for(scenario, body))
+            config = ident.estimator_config(scenario.estimator_config(body), has_shear=has_shear)
+            estimates, _ = estimate(config, sensors)
+            for name, metrics in score(truth, estimates).items():
+                for metric, value in metrics.to_dict().items():
+                    calibrated[name][metric][i] = value
         if progress is not None:
             progress(i + 1, draws)
     return MonteCarloResult(
-        scenario=scenario, seed=seed, factors=factors, values=values, truth=truth
+        scenario=scenario,
+        seed=seed,
+        factors=factors,
+        values=values,
+        truth=truth,
+        calibrated=calibrated,
+        calibration=calibration or "",
     )

@@ -214,7 +214,11 @@ def score(truth: PlantRecord, estimates: dict[str, NDArray[Any]]) -> dict[str, T
     }
 
 
-def run_scenario(scenario: Scenario, truth: PlantRecord | None = None) -> ScenarioResult:
+def run_scenario(
+    scenario: Scenario,
+    truth: PlantRecord | None = None,
+    config: EstimatorConfig | None = None,
+) -> ScenarioResult:
     """Run one scenario: plant (unless given), sensors, estimators, metrics.
 
     Parameters
@@ -223,6 +227,9 @@ def run_scenario(scenario: Scenario, truth: PlantRecord | None = None) -> Scenar
         The scenario.
     truth : PlantRecord, optional
         A plant run to reuse (it must come from the same plant and controller settings).
+    config : orthosis.EstimatorConfig, optional
+        The estimators' configuration instead of the scenario's (a subject file's, an
+        identified model's).
 
     Returns
     -------
@@ -232,7 +239,8 @@ def run_scenario(scenario: Scenario, truth: PlantRecord | None = None) -> Scenar
     if truth is None:
         truth = simulate_truth(scenario)
     sensors = sense(scenario, truth)
-    estimates, seat_angles = estimate(scenario.estimator_config(), sensors)
+    cfg = scenario.estimator_config() if config is None else config
+    estimates, seat_angles = estimate(cfg, sensors)
     return ScenarioResult(
         scenario=scenario,
         truth=truth,
