@@ -125,6 +125,14 @@ def _configure_run(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument("--seed", type=int, default=None, help="seed of the noise and the faults")
     p.add_argument(
+        "--subject",
+        type=Path,
+        default=None,
+        metavar="SUBJECT.toml",
+        help="the estimators' model from a subject file (`orthosis calibrate`), checked as the "
+        "node checks it",
+    )
+    p.add_argument(
         "--close-guard-us",
         type=int,
         default=None,
@@ -160,6 +168,7 @@ def _config(args: argparse.Namespace, **changes: Any) -> Any:
         "faults": tuple(parse_fault(t) for t in args.fault),
         "log_path": args.log,
         "realtime": args.realtime,
+        "subject": args.subject,
         "close_guard_us": (
             DEFAULT_CLOSE_GUARD_US if args.close_guard_us is None else args.close_guard_us
         ),

@@ -85,10 +85,17 @@ def replay(log_path: str | Path) -> ReplayResult:
         late = {int(c) for c in doc["late_cycles"]}
         expected = int(doc["log"]["frames"])
         first = int(doc.get("first_cycle", 0))
-    except (KeyError, TypeError, ValueError) as exc:
+        subject = doc["parameters"].get("rig", {}).get("subject")
+    except (KeyError, TypeError, ValueError, AttributeError) as exc:
         raise LogError(f"{log_path}: sidecar lacks what a replay needs: {exc!r}") from exc
     messages = read_log(log_path, expected=expected)
-    core = _core.NodeCore(node_config(scenario, kwargs))
+    estimator = None
+    if subject is not None:
+        # the run's estimators came from a subject file (`python -m hil run --subject`)
+        from orthosis.calibration.subject import check_subject, subject_config
+
+        estimator = subject_config(check_subject(Path(subject)), scenario.estimator_config())
+    core = _core.NodeCore(node_config(scenario, kwargs, estimator))
     command_id = wire.frame_id("KneeTorqueCommand")
     status_id = wire.frame_id("EstimatorStatus")
     out = ReplayResult(clock=str(clock["kind"]))

@@ -113,6 +113,9 @@ class RigConfig:
         Paced only: run the plant's and the node's threads under SCHED_FIFO where permitted
         (:func:`orthosis.node.set_realtime_priority`); :attr:`RunResult.realtime` says whether
         they got it.
+    subject : pathlib.Path, optional
+        A subject file (``orthosis calibrate``) whose model the estimators use instead of the
+        scenario's; checked as ``orthosis node --subject`` checks it.
     """
 
     scenario: str = "cop-step"
@@ -131,6 +134,7 @@ class RigConfig:
     call_cost_us: float = 0.0
     node_options: tuple[tuple[str, Any], ...] = ()
     realtime: bool = True
+    subject: Path | None = None
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.assist_ratio) and self.assist_ratio >= 0.0):
@@ -151,6 +155,14 @@ class RigConfig:
             overrides["controller.duration_s"] = float(self.duration_s)
         return load_scenario(self.scenario, overrides, seed=self.seed)
 
+    def estimator_config(self, scenario: Scenario) -> Any:
+        """The estimators' configuration: the scenario's, or the checked subject file's model."""
+        if self.subject is None:
+            return scenario.estimator_config()
+        from orthosis.calibration.subject import check_subject, subject_config
+
+        return subject_config(check_subject(self.subject), scenario.estimator_config())
+
     def node_kwargs(self) -> dict[str, Any]:
         """Keyword arguments of :class:`orthosis.NodeConfig` besides the estimator."""
         return {"assist_ratio": self.assist_ratio, "source": self.source, **dict(self.node_options)}
@@ -162,10 +174,11 @@ class RigConfig:
         d["log_path"] = None if self.log_path is None else str(self.log_path)
         d["overrides"] = [list(kv) for kv in self.overrides]
         d["node_options"] = [list(kv) for kv in self.node_options]
+        d["subject"] = None if self.subject is None else str(self.subject)
         return d
 
 
-def node_config(scenario: Scenario, kwargs: dict[str, Any]) -> Any:
+def node_config(scenario: Scenario, kwargs: dict[str, Any], estimator: Any = None) -> Any:
     """Build the node core's configuration: the scenario's estimators and the node settings.
 
     Parameters
@@ -174,12 +187,16 @@ def node_config(scenario: Scenario, kwargs: dict[str, Any]) -> Any:
         Gives the estimators' model (:meth:`Scenario.estimator_config`).
     kwargs : dict
         Keyword arguments of :class:`orthosis.NodeConfig` (assist ratio, source, limits, ...).
+    estimator : orthosis.EstimatorConfig, optional
+        The estimators' configuration instead of the scenario's (a subject file's).
 
     Returns
     -------
     orthosis.NodeConfig
     """
-    return _core.NodeConfig(estimator=scenario.estimator_config(), **kwargs)
+    if estimator is None:
+        estimator = scenario.estimator_config()
+    return _core.NodeConfig(estimator=estimator, **kwargs)
 
 
 def hf_ratio(
@@ -446,7 +463,8 @@ def run(config: RigConfig) -> RunResult:
     n_cycles = plant.n_cycles
     dt_us = round(scenario.dt_s * 1e6)
     node_kwargs = config.node_kwargs()
-    core = _core.NodeCore(node_config(scenario, node_kwargs))
+    estimator = config.estimator_config(scenario)
+    core = _core.NodeCore(node_config(scenario, node_kwargs, estimator))
     clock: Any = PacedClock(dt_us) if config.paced else LockstepClock(dt_us, config.call_cost_us)
     channel = f"orthosis-hil-{uuid.uuid4().hex[:12]}"
     plant_bus = can.Bus(interface="virtual", channel=channel, preserve_timestamps=True)
@@ -486,7 +504,7 @@ def run(config: RigConfig) -> RunResult:
         plant_bus.shutdown()
 
     truth = plant.record()
-    offline = _core.Estimator(scenario.estimator_config()).run(
+    offline = _core.Estimator(estimator).run(
         truth["samples"], truth["valid"], t0_us=0
     )
     history = node.history.arrays()

@@ -68,6 +68,14 @@ def configure(p: argparse.ArgumentParser) -> None:
         help="override a scenario value (e.g. estimator.seat_calibration=true)",
     )
     p.add_argument(
+        "--subject",
+        type=Path,
+        default=None,
+        metavar="SUBJECT.toml",
+        help="the estimators' model from a subject file written by `orthosis calibrate`; the "
+        "node refuses one with non-physical values, an unexcited direction or no provenance",
+    )
+    p.add_argument(
         "--assist",
         type=float,
         default=0.5,
@@ -149,7 +157,12 @@ def run(args: argparse.Namespace) -> int:
     kwargs: dict[str, Any] = {"assist_ratio": args.assist, "source": args.source}
     if args.hard_limit is not None:
         kwargs["hard_limit_nm"] = args.hard_limit
-    config = _core.NodeConfig(estimator=scenario.estimator_config(), **kwargs)
+    estimator = scenario.estimator_config()
+    if args.subject is not None:
+        from orthosis.calibration.subject import check_subject, subject_config
+
+        estimator = subject_config(check_subject(args.subject), estimator)
+    config = _core.NodeConfig(estimator=estimator, **kwargs)
     cycles = args.cycles
     if args.duration is not None:
         cycles = max(1, round(args.duration / scenario.dt_s))
