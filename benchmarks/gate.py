@@ -26,8 +26,9 @@ from callgrind import CallgrindError, build_harness, count_instructions, valgrin
 
 ROOT = Path(__file__).resolve().parents[1]
 BUDGET_FILE = ROOT / "benchmarks" / "budget.json"
-#: Targets under the gate: the bundle step and the node's full per-cycle call.
-TARGETS = ("bundle", "node_cycle")
+#: Targets under the gate: the bundle step, the node's full per-cycle call, and the bundle step
+#: with the model shear in the GRF input (a calibrated model on an insole without shear).
+TARGETS = ("bundle", "node_cycle", "bundle_model_shear")
 #: Budget = measured count x HEADROOM.
 HEADROOM = 1.2
 #: A count this far below its budget's measurement means the budget should be lowered.

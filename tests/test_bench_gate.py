@@ -57,7 +57,9 @@ def _budget(limit: float, measured: float) -> dict[str, object]:
 def test_check_fails_over_budget_and_passes_under() -> None:
     ok, lines = check(dict.fromkeys(TARGETS, 5000.0), _budget(5461, 4550))
     assert ok and all(line.endswith("ok") for line in lines)
-    ok, lines = check({TARGETS[0]: 5462.0, TARGETS[1]: 100.0}, _budget(5461, 4550))
+    ok, lines = check(
+        {TARGETS[0]: 5462.0, TARGETS[1]: 100.0, TARGETS[2]: 5000.0}, _budget(5461, 4550)
+    )
     assert not ok
     assert "FAILED" in lines[0]
     # far below the measurement the budget came from: still passes, asks for a lower budget

@@ -5,7 +5,8 @@
 //! orthosis-bench count --target NAME --steps N                 N untimed steps (for callgrind)
 //! orthosis-bench golden                                        the golden lines (tests/golden.rs)
 //! ```
-//! Targets: `bundle`, `ekf`, `svf_id`, `grf`, `node_cycle` (see `targets.rs`).
+//! Targets: `bundle`, `ekf`, `svf_id`, `grf`, `node_cycle`; `count` also `bundle_model_shear`
+//! (see `targets.rs`).
 //!
 //! Allocations are counted by this binary's global allocator while a unit's timed loop runs.
 
@@ -16,7 +17,9 @@ use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::time::Instant;
 
 use orthosis_bench::stats::Summary;
-use orthosis_bench::targets::{BundleUnit, EkfUnit, GrfUnit, Inputs, NodeUnit, SvfIdUnit, Unit};
+use orthosis_bench::targets::{
+    BundleModelShearUnit, BundleUnit, EkfUnit, GrfUnit, Inputs, NodeUnit, SvfIdUnit, Unit,
+};
 use orthosis_bench::timer::{ticks, Clock};
 use orthosis_bench::trajectory::TrajectoryOptions;
 use orthosis_bench::{cpu_model, golden, json_f64, json_string};
@@ -245,6 +248,7 @@ fn count(args: &Args) -> Result<(), String> {
     let inputs = Inputs::new(&TrajectoryOptions::default());
     let acc = match args.target.as_str() {
         "bundle" => count_unit(BundleUnit::new(inputs), steps),
+        "bundle_model_shear" => count_unit(BundleModelShearUnit::new(inputs), steps),
         "ekf" => count_unit(EkfUnit::new(inputs), steps),
         "svf_id" => count_unit(SvfIdUnit::new(inputs), steps),
         "grf" => count_unit(GrfUnit::new(inputs), steps),

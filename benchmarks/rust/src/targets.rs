@@ -117,6 +117,43 @@ impl Unit for BundleUnit {
     }
 }
 
+/// The bundle step with the model shear in the GRF input: an insole without shear sensing
+/// (`grf_shear` false, `model_shear` true), the per-step path of a calibrated model.
+pub struct BundleModelShearUnit {
+    inputs: Inputs,
+    est: Estimator,
+}
+
+impl BundleModelShearUnit {
+    /// A fresh bundle with the model shear over `inputs`.
+    pub fn new(inputs: Inputs) -> Self {
+        let cfg = EstimatorConfig {
+            grf_shear: false,
+            model_shear: true,
+            ..EstimatorConfig::default()
+        };
+        Self {
+            inputs,
+            est: Estimator::new(cfg)
+                .unwrap_or_else(|e| panic!("the model-shear configuration is valid: {e}")),
+        }
+    }
+}
+
+impl Unit for BundleModelShearUnit {
+    type Input = Sample;
+    const NAME: &'static str = "bundle_model_shear";
+    #[inline(always)]
+    fn input(&self, k: usize) -> Sample {
+        self.inputs.sample(k)
+    }
+    #[inline(always)]
+    fn run(&mut self, s: &Sample) -> f64 {
+        let e = black_box(self.est.step(black_box(s)));
+        e.obs.y
+    }
+}
+
 /// The EKF step alone (predict with RK4 and the covariance, two scalar Joseph updates).
 pub struct EkfUnit {
     inputs: Inputs,

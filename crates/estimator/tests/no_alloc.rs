@@ -6,7 +6,9 @@ use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::Cell;
 
 use orthosis_estimator::grf::InsoleForces;
-use orthosis_estimator::{BodyParams, Estimator, EstimatorConfig, InputValidity, Sample};
+use orthosis_estimator::{
+    BodyParams, Estimator, EstimatorConfig, InputValidity, Model, Sample, SeatKind,
+};
 
 struct Counting;
 
@@ -49,17 +51,10 @@ unsafe impl GlobalAlloc for Counting {
 #[global_allocator]
 static GLOBAL: Counting = Counting;
 
-#[test]
-fn estimator_step_allocates_nothing() {
-    let cfg = EstimatorConfig {
-        body: BodyParams::modified(),
-        seat_calibration: true,
-        grf_inertia: true,
-        ..EstimatorConfig::default()
-    };
-    let mut est = Estimator::new(cfg).unwrap();
-    // Exercise every branch: valid, invalid angles, invalid insole, non-finite values, time jumps.
-    let samples: Vec<Sample> = (0..5000u64)
+/// Samples that exercise every branch: valid, invalid angles, invalid insole, non-finite values,
+/// time jumps.
+fn branchy_samples() -> Vec<Sample> {
+    (0..5000u64)
         .map(|k| {
             let t = k as f64 * 1e-3;
             Sample {
@@ -79,7 +74,13 @@ fn estimator_step_allocates_nothing() {
                 },
             }
         })
-        .collect();
+        .collect()
+}
+
+/// Steps a bundle over the samples and its reset with the counter on; returns the allocations.
+fn allocations_of(cfg: EstimatorConfig) -> usize {
+    let mut est = Estimator::new(cfg).unwrap();
+    let samples = branchy_samples();
     reset_count();
     COUNTING.with(|c| c.set(true));
     let mut acc = 0.0;
@@ -90,7 +91,34 @@ fn estimator_step_allocates_nothing() {
     est.reset();
     COUNTING.with(|c| c.set(false));
     assert!(acc.is_finite());
-    assert_eq!(allocations(), 0);
+    allocations()
+}
+
+#[test]
+fn estimator_step_allocates_nothing() {
+    let cfg = EstimatorConfig {
+        body: BodyParams::modified(),
+        seat_calibration: true,
+        grf_inertia: true,
+        ..EstimatorConfig::default()
+    };
+    assert_eq!(allocations_of(cfg), 0);
+}
+
+#[test]
+fn estimator_step_with_model_shear_and_fitted_seat_allocates_nothing() {
+    let law = Model::new(BodyParams::reference(), SeatKind::Balanced, 0.08)
+        .unwrap()
+        .seat()
+        .law();
+    let cfg = EstimatorConfig {
+        seat: SeatKind::Fitted,
+        seat_law: Some(law),
+        grf_shear: false,
+        model_shear: true,
+        ..EstimatorConfig::default()
+    };
+    assert_eq!(allocations_of(cfg), 0);
 }
 
 #[test]
