@@ -18,9 +18,14 @@ and the seat (16)-(17) is linear in ``c_v`` and ``c_h`` once the lengths and the
 * nonlinear: ``l1 l2`` (m) and ``h_SO`` (m).
 
 For given nonlinear values the linear ones solve a weighted linear least-squares problem on the
-rows of :mod:`orthosis.calibration.data` (ankle torque, normal force, shear where measured) plus
-the prior's rows; the nonlinear ones minimize what is left (variable projection,
-:func:`scipy.optimize.least_squares`). Damping ``d1 d2`` is held at the prior's (zero by default).
+rows of :mod:`orthosis.calibration.data` (ankle torque, normal force, shear where measured), the
+condition that the knee torque vanishes at the seated rest pose, and the prior's rows, within
+physical bounds (masses and inertias above a tenth of the prior's, ``c_v >= 0``:
+:func:`scipy.optimize.lsq_linear` when the unbounded solution leaves them); the nonlinear ones
+minimize what is left (variable projection, :func:`scipy.optimize.least_squares`). Damping ``d1
+d2`` is held at the prior's (zero by default). A bias the model cannot absorb (a CoP offset left
+unestimated, a structural error) then shows as parameters pressed against their bounds and poor
+accuracy, which the bias check and the tests of docs/calibration.md measure.
 
 The prior (:class:`Prior`) is a Gaussian on every parameter around the assumed body (Table 1,
 anthropometry, or the Monte Carlo draw), wide enough to leave every excited direction to the data
@@ -45,7 +50,7 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.optimize import least_squares
+from scipy.optimize import least_squares, lsq_linear
 
 from orthosis._core import BodyParams, EstimatorConfig, Model
 from orthosis.calibration.data import CalibrationData
@@ -169,8 +174,10 @@ class Identification:
 
     Attributes
     ----------
-    body : BodyParams
-        The identified body, with the seated pose measured in the (first) recording.
+    body : BodyParams or None
+        The identified body, with the seated pose measured in the (first) recording; None when the
+        identified values are not a physical body (:attr:`problem` says why: a bias the model
+        cannot absorb, such as a CoP offset left unestimated).
     seat_law : tuple of float
         ``(c_v, c_h, h_SO)`` (N/m^2, N/m^2, m) of the fitted seat.
     cop_offsets_m : tuple of float
@@ -182,7 +189,7 @@ class Identification:
     prior_sigmas : dict
         The prior's standard deviation of each unknown.
     base_parameters : dict
-        The identified model's base parameters by name (the core's, from :attr:`body`).
+        The identified base parameters by name (as the core defines them, from :attr:`values`).
     residual_rms : dict
         RMS residual of each kind of row (``ankle_nm``, ``normal_n``, ``shear_n``).
     data : tuple of CalibrationData
@@ -200,9 +207,11 @@ class Identification:
     independent_fraction : float
         Share of the rows that are independent after smoothing (``2 f_c`` over the row rate,
         at most 1): the formal uncertainty's correction for correlated residuals.
+    problem : str
+        Why :attr:`body` is None ("" when it is not).
     """
 
-    body: BodyParams
+    body: BodyParams | None
     seat_law: tuple[float, float, float]
     cop_offsets_m: tuple[float, ...]
     values: dict[str, float]
@@ -217,10 +226,22 @@ class Identification:
     prior: Prior
     notes: list[str]
     independent_fraction: float
+    problem: str = ""
+
+    @property
+    def physical(self) -> bool:
+        """True when the identified values form a valid body."""
+        return self.body is not None
+
+    def physical_body(self) -> BodyParams:
+        """The identified body; raises :class:`ParameterError` when it is not physical."""
+        if self.body is None:
+            raise ParameterError(self.problem)
+        return self.body
 
     def model(self) -> Model:
         """Build the identified model with its fitted seat."""
-        return Model(self.body, seat="fitted", seat_law=self.seat_law)
+        return Model(self.physical_body(), seat="fitted", seat_law=self.seat_law)
 
     def estimator_config(
         self, template: EstimatorConfig | None = None, *, has_shear: bool | None = None
@@ -243,7 +264,7 @@ class Identification:
         t = template or EstimatorConfig()
         shear = t.grf_shear if has_shear is None else has_shear
         return EstimatorConfig(
-            body=self.body,
+            body=self.physical_body(),
             foot=t.foot,
             seat="fitted",
             seat_law=self.seat_law,
@@ -291,6 +312,35 @@ def base_parameters(body: BodyParams) -> dict[str, float]:
     return {n: float(v) for n, v in zip(BASE_PARAMETER_NAMES, th, strict=True)}
 
 
+def base_from_values(values: dict[str, float], g: float) -> dict[str, float]:
+    """The base parameters of identified masses, inertias and lengths (no body needed).
+
+    Parameters
+    ----------
+    values : dict
+        ``m1 m2 m3 j1 j2 l1 l2`` (and optionally ``d1 d2``), SI.
+    g : float
+        Gravitational acceleration, m/s^2.
+
+    Returns
+    -------
+    dict
+        ``BASE_PARAMETER_NAMES`` to values, by the formulas of the core's model.
+    """
+    m1, m2, m3 = values["m1"], values["m2"], values["m3"]
+    l1, l2 = values["l1"], values["l2"]
+    return {
+        "a11": values["j1"] + (m2 + m3) * l1 * l1,
+        "a22": values["j2"] + (0.25 * m2 + m3) * l2 * l2,
+        "b": (0.5 * m2 + m3) * l1 * l2,
+        "g1": (0.5 * m1 + m2 + m3) * g * l1,
+        "g2": (0.5 * m2 + m3) * g * l2,
+        "d1": values.get("d1", 0.0),
+        "d2": values.get("d2", 0.0),
+        "w": (m1 + m2 + m3) * g,
+    }
+
+
 def _theta_jacobian(l1: float, l2: float, g: float) -> NDArray[np.float64]:
     """``d theta / d [m1, m2, m3, j1, j2]`` at fixed lengths, ``(8, 5)`` (damping rows zero)."""
     t = np.zeros((8, 5))
@@ -315,6 +365,7 @@ class _Problem:
     lin_names: list[str]
     lin_prior: NDArray[np.float64]
     lin_sigma: NDArray[np.float64]
+    lin_lower: NDArray[np.float64]
     nl_prior: NDArray[np.float64]
     nl_sigma: NDArray[np.float64]
     # per recording: rows of the regressor combined for the measured quantities
@@ -409,6 +460,11 @@ class _Problem:
         lhs = np.vstack([a_s, prior_rows])
         rhs = np.concatenate([y - a[:, cols] @ self.lin_prior[cols], np.zeros(cols.size)])
         dz, *_ = np.linalg.lstsq(lhs, rhs, rcond=None)
+        lower = (self.lin_lower[cols] - self.lin_prior[cols]) / sigma[cols]
+        if np.any(dz < lower):
+            # physical bounds (positive masses, inertias, c_v): the bounded problem
+            fit = lsq_linear(lhs, rhs, bounds=(lower, np.full(cols.size, np.inf)), method="bvls")
+            dz = fit.x
         x = self.lin_prior.copy()
         x[cols] += dz * sigma[cols]
         if fixed is not None:
@@ -455,6 +511,10 @@ def _build(data: Sequence[CalibrationData], prior: Prior, options: Options) -> _
         lin_names.append(f"cop_offset[{k}]")
         lin_prior.append(0.0)
         lin_sigma.append(prior.cop_offset_sigma_m)
+    # physical lower bounds: masses and inertias above a tenth of the prior's, c_v >= 0
+    lin_lower = np.array(
+        [0.1 * v for v in lin_prior[:5]] + [0.0, -np.inf] + [-np.inf] * len(data)
+    )
     nl_prior = np.array([body.l1, body.l2, h_so])
     nl_sigma = np.array(
         [prior.length_rel * body.l1, prior.length_rel * body.l2, prior.seat_off_sigma_m]
@@ -468,6 +528,7 @@ def _build(data: Sequence[CalibrationData], prior: Prior, options: Options) -> _
         lin_names=lin_names,
         lin_prior=np.array(lin_prior),
         lin_sigma=np.array(lin_sigma),
+        lin_lower=lin_lower,
         nl_prior=nl_prior,
         nl_sigma=nl_sigma,
         blocks=[{} for _ in data],
@@ -540,6 +601,8 @@ def identify(
     prior_sigmas = {n: float(s) for n, s in zip(all_names, sig, strict=True)}
 
     pose = recs[0].seated_pose_rad
+    body: BodyParams | None
+    problem = ""
     try:
         body = pr.body.replace(
             m1=values["m1"],
@@ -553,10 +616,12 @@ def identify(
             phi2_0=pose[1],
         )
     except ParameterError as exc:
-        raise ParameterError(
+        body = None
+        problem = (
             f"identification gave a non-physical body ({exc}): "
             + ", ".join(f"{k} = {values[k]:.4g}" for k in ("m1", "m2", "m3", "j1", "j2"))
-        ) from exc
+            + ": a bias the model cannot absorb (a CoP offset not estimated? a structural error?)"
+        )
     seat_law = (values["c_v"], values["c_h"], values["h_so"])
     offsets = tuple(values[f"cop_offset[{k}]"] for k in range(len(recs)))
     if not opt.estimate_cop_offset:
@@ -571,7 +636,9 @@ def identify(
         values=values,
         prior_values=prior_values,
         prior_sigmas=prior_sigmas,
-        base_parameters=base_parameters(body),
+        base_parameters=base_from_values(
+            {**values, "d1": pr.body.d1, "d2": pr.body.d2}, pr.body.g
+        ),
         residual_rms=rms,
         data=tuple(recs),
         recordings=tuple(d.name for d in recs),
@@ -580,6 +647,7 @@ def identify(
         prior=pr,
         notes=notes,
         independent_fraction=independent,
+        problem=problem,
     )
 
 

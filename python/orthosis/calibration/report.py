@@ -180,7 +180,7 @@ def jacobian(ident: Identification) -> tuple[NDArray[np.float64], tuple[str, ...
     n_rec = len(ident.data)
     names = list(REPORT_PARAMETERS) + [f"cop_offset[{k}]" for k in range(n_rec)]
     n_par = len(names)
-    body = ident.body
+    body = ident.prior.body  # only its lengths are used, replaced below
 
     def seat(d: CalibrationData, l1: float, l2: float, h: float) -> NDArray[np.float64]:
         m = Model(body.replace(l1=l1, l2=l2), seat="fitted", seat_law=(0.0, 0.0, h))
@@ -454,7 +454,7 @@ def format_identification(
     lines.append(f"  seat c_v {c_v:.5g} N/m^2, c_h {c_h:.5g} N/m^2, h_SO {1e3 * h_so:.1f} mm")
     for name, off in zip(ident.recordings, ident.cop_offsets_m, strict=True):
         lines.append(f"  CoP offset {1e3 * off:+.2f} mm ({name})")
-    pose = np.degrees([ident.body.phi1_0, ident.body.phi2_0])
+    pose = np.degrees(ident.data[0].seated_pose_rad)
     lines.append(f"  seated pose ({pose[0]:.2f}, {pose[1]:.2f}) deg")
     lines.append("individual masses and inertias (fragile: differences of large numbers):")
     lines.append(
@@ -479,6 +479,8 @@ def format_identification(
             )
     for note in ident.notes:
         lines.append(f"  note: {note}")
+    if not ident.physical:
+        lines.append(f"  error: {ident.problem}")
     return "\n".join(lines) + "\n"
 
 

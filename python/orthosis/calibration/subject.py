@@ -143,7 +143,7 @@ def subject_table(
     dict
         ``{"body": ..., "foot": ..., "estimator": ..., "calibration": ...}``.
     """
-    b = ident.body
+    b = ident.physical_body()
     foot = ident.data[0].foot
     when = date or dt.datetime.now(dt.UTC).replace(microsecond=0).isoformat()
     calibration: dict[str, Any] = {

@@ -162,8 +162,9 @@ def run(args: argparse.Namespace) -> int:
     alone = [identify(d, prior, options) for d in data] if len(data) > 1 else []
     checks = [bias_check(alone[0], other) for other in alone[1:]]
     bias = next((c for c in checks if not c.consistent), checks[0] if checks else None)
-    tables = subject_table(ident, report, sources, bias=bias, prior_accepted=args.accept_prior)
-    write_subject(args.out, tables)
+    if ident.physical:
+        tables = subject_table(ident, report, sources, bias=bias, prior_accepted=args.accept_prior)
+        write_subject(args.out, tables)
     if args.json:
         doc = {
             "identification": ident.to_dict(),
@@ -181,7 +182,10 @@ def run(args: argparse.Namespace) -> int:
                 "warning: the node refuses this subject file until the prior is accepted "
                 "(--accept-prior) or the wearer is calibrated with the thigh-leading motion\n"
             )
-        sys.stdout.write(f"wrote {args.out}\n")
+        if ident.physical:
+            sys.stdout.write(f"wrote {args.out}\n")
+    if not ident.physical:
+        raise UsageError(f"no subject file written: {ident.problem}")
     return 0
 
 
