@@ -156,7 +156,7 @@ class RigConfig:
         return load_scenario(self.scenario, overrides, seed=self.seed)
 
     def estimator_config(self, scenario: Scenario) -> Any:
-        """The estimators' configuration: the scenario's, or the checked subject file's model."""
+        """Build the estimators' configuration: the scenario's, or the checked subject file's."""
         if self.subject is None:
             return scenario.estimator_config()
         from orthosis.calibration.subject import check_subject, subject_config

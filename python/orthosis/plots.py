@@ -8,10 +8,9 @@ as PNG and SVG.
 from __future__ import annotations
 
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
-from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 
 from orthosis.metrics import METRIC_NAMES
@@ -85,7 +84,7 @@ def scenario_figure(result: ScenarioResult, calibrated: ScenarioResult | None = 
     return fig
 
 
-def _draw_scenario(result: ScenarioResult, top: Axes, bottom: Axes) -> None:
+def _draw_scenario(result: ScenarioResult, top: Any, bottom: Any) -> None:
     t = result.truth.time_s
     ref = result.truth.torque_nm[:, 1]
     top.plot(t, ref, **STYLES["reference"])

@@ -1,5 +1,7 @@
-r"""A calibration recording made ready for identification: smoothed kinematics, the insole's
-measurements of the ground reaction, the core's regressor, the seated rest pose.
+r"""A calibration recording made ready for identification.
+
+Smoothed kinematics, the insole's measurements of the ground reaction, the core's regressor, the
+seated rest pose.
 
 What the insole measures of the ground reaction on the static foot (eqs. 21-26), with the foot
 geometry of the recording (``FootParams``: ``m_Foot``, ``h_A``, ``s_T``, ``s_H``, ``s_CoM``):
@@ -216,7 +218,7 @@ class CalibrationData:
         if duration < 2.0:
             raise ConfigError(f"{name}: {duration:.2f} s is too short for a calibration (>= 2 s)")
         notes: list[str] = []
-        t = np.arange(n) * dt_s
+        t = np.arange(n, dtype=np.float64) * dt_s
         if not good.all():
             # fill the gaps linearly for the filter; the rows near them are dropped below
             idx = np.flatnonzero(good)

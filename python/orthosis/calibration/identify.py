@@ -32,8 +32,8 @@ anthropometry, or the Monte Carlo draw), wide enough to leave every excited dire
 (relative sigma 25 % on masses, 30 % on inertias, 10 % on lengths): it pins the directions the
 motion does not excite, and :mod:`orthosis.calibration.report` says which those are. With the
 paper's sit-to-stand both joints move on one time law, their accelerations are proportional and
-``a11`` and ``a22`` (``j1`` and ``j2``) are not separable: the prior sets that direction. A motion in
-which the thigh leads the shank excites all of them (docs/calibration.md).
+``a11`` and ``a22`` (``j1`` and ``j2``) are not separable: the prior sets that direction. A motion
+in which the thigh leads the shank excites all of them (docs/calibration.md).
 
 Individual masses and inertias follow from the base parameters through differences of large
 numbers (``m1 = 2 (w/g - g1/(g l1))``, ``J1 = a11 - (m2 + m3) l1^2``): they are fragile, the base
@@ -234,7 +234,7 @@ class Identification:
         return self.body is not None
 
     def physical_body(self) -> BodyParams:
-        """The identified body; raises :class:`ParameterError` when it is not physical."""
+        """Return the identified body; raise :class:`ParameterError` when it is not physical."""
         if self.body is None:
             raise ParameterError(self.problem)
         return self.body
@@ -313,7 +313,7 @@ def base_parameters(body: BodyParams) -> dict[str, float]:
 
 
 def base_from_values(values: dict[str, float], g: float) -> dict[str, float]:
-    """The base parameters of identified masses, inertias and lengths (no body needed).
+    """Compute the base parameters of identified masses, inertias and lengths (no body needed).
 
     Parameters
     ----------

@@ -160,7 +160,7 @@ def _scales(ident: Identification, n_rec: int) -> NDArray[np.float64]:
 
 
 def jacobian(ident: Identification) -> tuple[NDArray[np.float64], tuple[str, ...]]:
-    """The weighted rows' Jacobian in the report's coordinates, columns scaled to magnitudes.
+    """Compute the weighted rows' Jacobian in the report's coordinates, scaled to magnitudes.
 
     Parameters
     ----------
@@ -417,7 +417,7 @@ def format_identification(
     report: Identifiability,
     truth: BodyParams | None = None,
 ) -> str:
-    """The text ``orthosis calibrate`` prints: values, identifiability, warnings.
+    """Format what ``orthosis calibrate`` prints: values, identifiability, warnings.
 
     Parameters
     ----------
@@ -485,7 +485,7 @@ def format_identification(
 
 
 def format_bias(check: BiasCheck) -> str:
-    """The bias check's lines of the printed report.
+    """Format the bias check's lines of the printed report.
 
     Parameters
     ----------

@@ -1,5 +1,7 @@
-"""Calibration in the simulator: a calibration recording of a scenario's wearer, identified, and
-the scenario evaluated with the identified model (``orthosis simulate --calibrate``).
+"""Calibration in the simulator (``orthosis simulate --calibrate``).
+
+A calibration recording of a scenario's wearer, identified, and the scenario evaluated with the
+identified model.
 
 The calibration recording is the packaged scenario ``calibration`` (or ``calibration-gentle``, or a
 scenario file) run on the evaluated scenario's plant and foot: the same wearer and insole, with the
@@ -28,7 +30,7 @@ def calibration_scenario(
     calibration: str = "calibration",
     overrides: dict[str, Any] | None = None,
 ) -> Scenario:
-    """The calibration recording's scenario for the wearer of `scenario`.
+    """Build the calibration recording's scenario for the wearer of `scenario`.
 
     Parameters
     ----------
@@ -110,7 +112,7 @@ def record_calibration(
 
 
 def prior_for(scenario: Scenario, body: BodyParams | None = None) -> Prior:
-    """The prior of a scenario: its estimators' assumed body (or `body`)."""
+    """Build the prior of a scenario: its estimators' assumed body (or `body`)."""
     return Prior(body=scenario.estimator_body() if body is None else body)
 
 

@@ -120,7 +120,7 @@ def subject_table(
     prior_accepted: bool = False,
     date: str | None = None,
 ) -> dict[str, dict[str, Any]]:
-    """The subject file's tables for an identification.
+    """Build the subject file's tables for an identification.
 
     Parameters
     ----------
@@ -301,7 +301,8 @@ def check_subject(path: Path) -> SubjectSpec:
     try:
         dt.datetime.fromisoformat(str(cal["date"]))
     except ValueError:
-        raise SubjectError(f"{where}: no provenance: date {cal['date']!r} is not ISO 8601") from None
+        bad = cal["date"]
+        raise SubjectError(f"{where}: no provenance: date {bad!r} is not ISO 8601") from None
     try:
         body, foot = spec.body_and_foot()
         FootParams(
@@ -382,7 +383,7 @@ def _check_seat(spec: SubjectSpec, body: BodyParams, where: str) -> None:
 def subject_config(
     spec: SubjectSpec | Path, template: EstimatorConfig, *, has_shear: bool = True
 ) -> EstimatorConfig:
-    """The estimators' configuration of a subject on top of a scenario's or a node's settings.
+    """Build the estimators' configuration of a subject on a scenario's or a node's settings.
 
     The subject gives the body, the foot, the seat (its form, clearance and fitted law), the GRF
     options and the model shear; `template` keeps the rest (SVF cut-off, observer noise, dt) unless

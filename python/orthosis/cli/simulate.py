@@ -321,7 +321,7 @@ def run(args: argparse.Namespace) -> int:
 def _calibrated(
     scenario: Any, truth: Any, calibration: str, cache: dict[str, Any]
 ) -> tuple[Any, dict[str, Any]]:
-    """The scenario evaluated with the model identified from a calibration of its wearer."""
+    """Evaluate the scenario with the model identified from a calibration of its wearer."""
     import json as _json
 
     from orthosis.calibration import identifiability

@@ -98,7 +98,7 @@ class MinimumJerkReference:
         return (a0 + d0 * s, b0 + d1 * s2), (d0 * sd, d1 * sd2), (d0 * sdd, d1 * sdd2)
 
     def _law(self, t_s: float) -> tuple[float, float, float]:
-        """The minimum-jerk time law and its two derivatives at `t_s` (shank's window)."""
+        """Evaluate the minimum-jerk time law and its two derivatives at `t_s` (shank's window)."""
         T = self.duration_s
         tau = (t_s - self.rise_start_s) / T
         if tau <= 0.0:

@@ -116,7 +116,7 @@ class SensorSettings:
             raise ConfigError("sensors.foot_roll_radius_m must be finite")
 
     def hinge_thigh_angle(self, phi1: float, phi2: float) -> float:
-        """The thigh angle the knee encoder sees through an offset hinge, rad.
+        """Compute the thigh angle the knee encoder sees through an offset hinge, rad.
 
         Parameters
         ----------
