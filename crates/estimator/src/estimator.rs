@@ -12,8 +12,64 @@ use crate::model::{Model, Trig};
 use crate::observer::{EncoderMeasurement, Observer, ObserverConfig, State, STATE_DIM};
 use crate::params::{BodyParams, ParamError};
 use crate::seat::{SeatKind, SeatLaw, SeatModel};
+use crate::settings::{Count, Field, Rule, Settings, Slot};
 use crate::svf::Svf;
 use crate::Vector2;
+
+/// How far a sample interval may stray from `dt` in [`Estimator::try_step`], as a fraction of
+/// `dt`: an interval in `(dt (1 - f), dt (1 + f)]` is one step with jitter; anything shorter or
+/// longer is refused (a lost sample is stepped with its inputs flagged invalid, not skipped).
+pub const STEP_JITTER_FRACTION: f64 = 0.5;
+
+/// Why [`Estimator::try_step`] refused a sample: its time does not follow the previous one.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum StepError {
+    /// The sample's time is not after the previous sample's.
+    TimeNotIncreasing {
+        /// The previous sample's time (us).
+        previous_us: u64,
+        /// This sample's time (us).
+        time_us: u64,
+    },
+    /// The interval to the previous sample is outside `dt` +- [`STEP_JITTER_FRACTION`].
+    TimeJump {
+        /// The previous sample's time (us).
+        previous_us: u64,
+        /// This sample's time (us).
+        time_us: u64,
+        /// The configured step, rounded to whole microseconds.
+        dt_us: u64,
+    },
+}
+
+impl core::fmt::Display for StepError {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        match *self {
+            Self::TimeNotIncreasing {
+                previous_us,
+                time_us,
+            } => write!(
+                f,
+                "sample time {time_us} us is not after the previous sample's {previous_us} us \
+                 (time must increase; reset() to start a new recording)"
+            ),
+            Self::TimeJump {
+                previous_us,
+                time_us,
+                dt_us,
+            } => write!(
+                f,
+                "sample time {time_us} us is {} us after the previous sample's {previous_us} us, \
+                 but dt is {dt_us} us (+-50 %): step lost samples with their inputs flagged \
+                 invalid, or reset() to start over",
+                time_us.saturating_sub(previous_us)
+            ),
+        }
+    }
+}
+
+#[cfg(feature = "std")]
+impl std::error::Error for StepError {}
 
 /// Configuration of the bundle. All three estimators share the body model (their "own" model,
 /// possibly mismatched against the plant), the foot and the seat built from the body's seated
@@ -26,16 +82,16 @@ pub struct EstimatorConfig {
     pub foot: FootParams,
     /// Form of eq. (19); [`SeatKind::Fitted`] takes the coefficients from `seat_law`.
     pub seat: SeatKind,
-    /// The seat's coefficients when `seat` is [`SeatKind::Fitted`] (e.g. identified from a
-    /// calibration recording), `None` otherwise.
-    pub seat_law: Option<SeatLaw>,
+    /// The seat's coefficients `[c_v, c_h, h_SO]` (N/m^2, N/m^2, m) when `seat` is
+    /// [`SeatKind::Fitted`] (e.g. identified from a calibration recording); all zero otherwise.
+    pub seat_law: [f64; 3],
     /// `h_SO - z3,0` (m).
     pub seat_clearance_m: f64,
     /// SVF cut-off (Hz).
     pub cutoff_hz: f64,
     /// Fixed step (s).
     pub dt: f64,
-    /// EKF noise densities (`dt` is taken from above).
+    /// EKF noise densities (its step is `dt` above).
     pub observer: ObserverConfig,
     /// GRF uses the insole's shear readings.
     pub grf_shear: bool,
@@ -62,7 +118,7 @@ impl Default for EstimatorConfig {
             body: BodyParams::reference(),
             foot: FootParams::DEFAULT,
             seat: SeatKind::Balanced,
-            seat_law: None,
+            seat_law: [0.0; 3],
             seat_clearance_m: 0.08,
             cutoff_hz: 40.0,
             dt: 1e-3,
@@ -74,6 +130,107 @@ impl Default for EstimatorConfig {
             seat_calibration: false,
             calibration_samples: 50,
         }
+    }
+}
+
+/// The bundle's settings by name (the Python keywords); the observer's densities are flattened in.
+impl Settings for EstimatorConfig {
+    fn fields(&mut self, visit: &mut dyn FnMut(Field<'_>)) {
+        use Rule::{Any, Positive};
+        let body = "The estimators' own body parameters; their seated pose builds the seat.";
+        visit(Field::new("body", body, Any, Slot::Body(&mut self.body)));
+        let foot = "Foot and insole geometry.";
+        visit(Field::new("foot", foot, Any, Slot::Foot(&mut self.foot)));
+        let seat = "Form of eq. (19); \"fitted\" takes the coefficients from seat_law.";
+        visit(Field::choice("seat", seat, &mut self.seat));
+        let law =
+            "Fitted seat (c_v, c_h, h_SO) in (N/m^2, N/m^2, m); all zero unless seat is fitted.";
+        visit(Field::new(
+            "seat_law",
+            law,
+            Rule::Finite,
+            Slot::Floats(&mut self.seat_law),
+        ));
+        let clearance = "h_SO - z3,0 (m).";
+        visit(Field::float(
+            "seat_clearance",
+            clearance,
+            Positive,
+            &mut self.seat_clearance_m,
+        ));
+        visit(Field::float(
+            "cutoff_hz",
+            "SVF cut-off (Hz).",
+            Positive,
+            &mut self.cutoff_hz,
+        ));
+        visit(Field::float(
+            "dt",
+            "Fixed step (s).",
+            Positive,
+            &mut self.dt,
+        ));
+        self.observer.fields(visit);
+        visit(Field::flag(
+            "grf_shear",
+            "GRF uses the shear readings.",
+            &mut self.grf_shear,
+        ));
+        let inertia = "GRF keeps the phi1'' term of eq. (27), with the SVF acceleration.";
+        visit(Field::flag("grf_inertia", inertia, &mut self.grf_inertia));
+        let shear =
+            "Without measured shear (grf_shear false) the GRF input takes the model's shear.";
+        visit(Field::flag("model_shear", shear, &mut self.model_shear));
+        visit(Field::float(
+            "model_shear_cutoff_hz",
+            "Cut-off of the model shear's own SVF pair (Hz).",
+            Positive,
+            &mut self.model_shear_cutoff_hz,
+        ));
+        let calibration = "Build the seat from the seated pose measured at start-up.";
+        visit(Field::flag(
+            "seat_calibration",
+            calibration,
+            &mut self.seat_calibration,
+        ));
+        visit(Field::new(
+            "calibration_samples",
+            "Samples averaged by the seat calibration (>= 1).",
+            Positive,
+            Slot::Count(Count::U32(&mut self.calibration_samples)),
+        ));
+    }
+
+    fn check(&self) -> Result<(), ParamError> {
+        // The SVF's cut-off below the Nyquist frequency, a step of whole microseconds.
+        if self.cutoff_hz * self.dt >= 0.5 {
+            return Err(ParamError::OutOfRange("cutoff_hz"));
+        }
+        if !(1.0..=1e9).contains(&libm::round(self.dt * 1e6)) {
+            return Err(ParamError::OutOfRange("dt"));
+        }
+        if self.model_shear_cutoff_hz * self.dt >= 0.5 {
+            return Err(ParamError::OutOfRange("model_shear_cutoff_hz"));
+        }
+        // A fitted seat has its coefficients and needs no seat calibration (which rebuilds a
+        // seat of eq. (19) from the measured pose); the other forms take none.
+        let given = self.seat_law != [0.0; 3];
+        match self.seat {
+            SeatKind::Fitted if !given => {
+                return Err(ParamError::OutOfRange("seat (fitted needs seat_law)"))
+            }
+            SeatKind::Fitted if self.seat_calibration => {
+                return Err(ParamError::OutOfRange(
+                    "seat_calibration (a fitted seat needs none)",
+                ))
+            }
+            SeatKind::Fitted => {
+                SeatModel::from_law(&SeatLaw::from_array(self.seat_law))?;
+            }
+            _ if given => return Err(ParamError::OutOfRange("seat_law (needs seat fitted)")),
+            _ => {}
+        }
+        Ok(())
     }
 }
 
@@ -174,50 +331,28 @@ pub struct Estimator {
     started: bool,
     last_time_us: u64,
     dt_us: u64,
+    /// The time of the previous sample given to `step`, started or not (None after a reset).
+    previous_time_us: Option<u64>,
     calib_sum: Vector2,
     calib_count: u32,
     seat_angles: Vector2,
 }
 
 impl Estimator {
-    /// Builds the bundle; validates the configuration.
+    /// Builds the bundle; validates the configuration ([`Settings::validate`]).
     pub fn new(cfg: EstimatorConfig) -> Result<Self, ParamError> {
-        let cfg = EstimatorConfig {
-            foot: FootParams::new(cfg.foot)?,
-            ..cfg
-        };
-        let model = match (cfg.seat, cfg.seat_law) {
-            (SeatKind::Fitted, Some(law)) => {
-                if cfg.seat_calibration {
-                    // The seat calibration rebuilds a seat of eq. (19) from the measured pose.
-                    return Err(ParamError::OutOfRange(
-                        "seat_calibration (a fitted seat needs none)",
-                    ));
-                }
-                Model::with_seat(cfg.body, SeatModel::from_law(&law)?)
-            }
-            (SeatKind::Fitted, None) => {
-                return Err(ParamError::OutOfRange("seat (fitted needs seat_law)"))
-            }
-            (_, Some(_)) => return Err(ParamError::OutOfRange("seat_law (needs seat fitted)")),
-            (kind, None) => Model::new(cfg.body, kind, cfg.seat_clearance_m)?,
+        cfg.validate()?;
+        let model = match cfg.seat {
+            SeatKind::Fitted => Model::with_seat(
+                cfg.body,
+                SeatModel::from_law(&SeatLaw::from_array(cfg.seat_law))?,
+            ),
+            kind => Model::new(cfg.body, kind, cfg.seat_clearance_m)?,
         };
         let svf = Svf::new(cfg.cutoff_hz, cfg.dt)?;
         let shear_svf = Svf::new(cfg.model_shear_cutoff_hz, cfg.dt)?;
-        let obs = Observer::new(
-            model,
-            &ObserverConfig {
-                dt: cfg.dt,
-                ..cfg.observer
-            },
-        )?;
+        let obs = Observer::new(model, &cfg.observer, cfg.dt)?;
         let dt_us = libm::round(cfg.dt * 1e6);
-        if !(1.0..=1e9).contains(&dt_us) {
-            return Err(ParamError::OutOfRange("dt"));
-        }
-        if cfg.calibration_samples == 0 {
-            return Err(ParamError::NotPositive("calibration_samples"));
-        }
         let b = cfg.body.values();
         Ok(Self {
             cfg,
@@ -232,6 +367,7 @@ impl Estimator {
             started: false,
             last_time_us: 0,
             dt_us: dt_us as u64,
+            previous_time_us: None,
             calib_sum: Vector2::zeros(),
             calib_count: 0,
             seat_angles: Vector2::new(b.phi1_0, b.phi2_0),
@@ -269,6 +405,7 @@ impl Estimator {
         self.have_insole = false;
         self.started = false;
         self.last_time_us = 0;
+        self.previous_time_us = None;
         self.calib_sum = Vector2::zeros();
         self.calib_count = 0;
         let b = self.cfg.body.values();
@@ -309,6 +446,47 @@ impl Estimator {
         self.have_insole = false;
         self.started = false;
         self.last_time_us = 0;
+        self.previous_time_us = None;
+    }
+
+    /// The time of the previous sample given to [`Self::step`] (us), `None` before the first
+    /// sample and after [`Self::reset`] or [`Self::restart`].
+    pub fn previous_time_us(&self) -> Option<u64> {
+        self.previous_time_us
+    }
+
+    /// Checks that a sample at `time_us` follows the previous one by `dt` within
+    /// [`STEP_JITTER_FRACTION`] (always true for the first sample).
+    pub fn check_time(&self, time_us: u64) -> Result<(), StepError> {
+        let Some(previous_us) = self.previous_time_us else {
+            return Ok(());
+        };
+        if time_us <= previous_us {
+            return Err(StepError::TimeNotIncreasing {
+                previous_us,
+                time_us,
+            });
+        }
+        // Exact in f64 for any interval below 2^53 us (285 years).
+        let interval = (time_us - previous_us) as f64;
+        let dt = self.cfg.dt * 1e6;
+        if interval <= dt * (1.0 - STEP_JITTER_FRACTION)
+            || interval > dt * (1.0 + STEP_JITTER_FRACTION)
+        {
+            return Err(StepError::TimeJump {
+                previous_us,
+                time_us,
+                dt_us: self.dt_us,
+            });
+        }
+        Ok(())
+    }
+
+    /// One cycle after [`Self::check_time`]: refuses a sample whose time goes backwards or jumps,
+    /// leaving the state unchanged; otherwise the same as [`Self::step`].
+    pub fn try_step(&mut self, s: &Sample) -> Result<Estimates, StepError> {
+        self.check_time(s.time_us)?;
+        Ok(self.step(s))
     }
 
     /// The observer state `[phi1, phi2, w1, w2, z1, z2]`.
@@ -323,6 +501,7 @@ impl Estimator {
 
     /// One cycle. Never panics, never allocates; every output is finite.
     pub fn step(&mut self, s: &Sample) -> Estimates {
+        self.previous_time_us = Some(s.time_us);
         let ankle_ok = s.valid.ankle && s.ankle_angle_rad.is_finite();
         let knee_ok = s.valid.knee && s.knee_flexion_rad.is_finite();
         let f = &s.insole;

@@ -5,6 +5,7 @@
 //! above it both vanish. Both forces and their first derivatives are continuous at `h_SO`.
 
 use crate::params::{BodyParams, ParamError};
+use crate::settings::Labelled;
 
 /// How `c_h` of eq. (19) is chosen.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -32,6 +33,41 @@ pub struct SeatLaw {
     pub horizontal_n_per_m2: f64,
     /// Seat-off height `h_SO` of the hip (m).
     pub seat_off_height_m: f64,
+}
+
+impl SeatLaw {
+    /// From `[c_v, c_h, h_SO]` (the order of `EstimatorConfig::seat_law`).
+    pub const fn from_array(a: [f64; 3]) -> Self {
+        let [vertical_n_per_m2, horizontal_n_per_m2, seat_off_height_m] = a;
+        Self {
+            vertical_n_per_m2,
+            horizontal_n_per_m2,
+            seat_off_height_m,
+        }
+    }
+
+    /// As `[c_v, c_h, h_SO]`.
+    pub const fn to_array(&self) -> [f64; 3] {
+        [
+            self.vertical_n_per_m2,
+            self.horizontal_n_per_m2,
+            self.seat_off_height_m,
+        ]
+    }
+}
+
+impl Labelled for SeatKind {
+    const WHAT: &'static str = "seat";
+    const ALL: &'static [Self] = &[Self::Balanced, Self::Literal, Self::None, Self::Fitted];
+
+    fn label(self) -> &'static str {
+        match self {
+            Self::Balanced => "balanced",
+            Self::Literal => "literal",
+            Self::None => "none",
+            Self::Fitted => "fitted",
+        }
+    }
 }
 
 /// The seat of one model, built from that model's own parameters and seated pose.

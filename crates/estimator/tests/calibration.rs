@@ -140,7 +140,7 @@ fn estimator_config_checks_the_fitted_seat() {
         .law();
     let ok = EstimatorConfig {
         seat: SeatKind::Fitted,
-        seat_law: Some(law),
+        seat_law: law.to_array(),
         ..EstimatorConfig::default()
     };
     assert!(Estimator::new(ok).is_ok());
@@ -150,7 +150,7 @@ fn estimator_config_checks_the_fitted_seat() {
             ..EstimatorConfig::default()
         },
         EstimatorConfig {
-            seat_law: Some(law),
+            seat_law: law.to_array(),
             ..EstimatorConfig::default()
         },
         EstimatorConfig {

@@ -113,7 +113,7 @@ fn estimator_step_with_model_shear_and_fitted_seat_allocates_nothing() {
         .law();
     let cfg = EstimatorConfig {
         seat: SeatKind::Fitted,
-        seat_law: Some(law),
+        seat_law: law.to_array(),
         grf_shear: false,
         model_shear: true,
         ..EstimatorConfig::default()
