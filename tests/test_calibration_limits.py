@@ -23,6 +23,7 @@ from orthosis.calibration import (
     Identification,
     Options,
     base_parameters,
+    bias_check,
     identify,
 )
 from orthosis.calibration.simulated import calibration_scenario, prior_for
@@ -181,3 +182,27 @@ def test_structural_error_a_rolling_foot() -> None:
     assert case.worst_base_rel > 0.03 and case.worst_length_m > 0.01
     assert case.after is not None and case.after["peak_error_nm"] < 6.0
     assert json.dumps(case.after)  # plain numbers
+
+
+def test_the_bias_check_catches_a_structural_error_with_two_different_motions() -> None:
+    """Two different motions reveal a structural error that two recordings of one motion hide.
+
+    Two recordings of one motion share the error's bias and agree; the thigh-leading and the gentle
+    motion are biased differently by it, and the bias check flags them. Without the error the two
+    motions agree (no false alarm).
+    """
+    wearer = load_scenario("mismatch")
+    prior = prior_for(wearer)
+
+    def ident(calibration: str, overrides: dict[str, Any]) -> Identification:
+        cs = calibration_scenario(wearer, calibration, overrides)
+        s = sense(cs, _truth(cs))
+        data = CalibrationData.from_samples(s.samples, cs.dt_s, has_shear=False, foot=cs.foot())
+        return identify(data, prior)
+
+    hinge = {"sensors.knee_axis_offset_m": [0.005, 0.0]}
+    different = bias_check(ident("calibration", hinge), ident("calibration-gentle", hinge))
+    assert not different.consistent
+    same = bias_check(ident("calibration", hinge), ident("calibration", {**hinge, "seed": 77}))
+    assert same.consistent
+    assert bias_check(ident("calibration", {}), ident("calibration-gentle", {})).consistent
