@@ -75,7 +75,7 @@ def test_estimator_config_carries_the_fitted_seat_and_the_model_shear() -> None:
     d = cfg.to_dict()
     assert d["seat"] == "fitted" and tuple(d["seat_law"]) == law
     assert d["model_shear"] is True and d["model_shear_cutoff_hz"] == 15.0
-    assert EstimatorConfig().seat_law is None and EstimatorConfig().model_shear is False
+    assert not np.any(EstimatorConfig().seat_law) and EstimatorConfig().model_shear is False
     for bad in (
         {"seat": "fitted"},
         {"seat_law": law},

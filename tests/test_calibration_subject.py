@@ -16,6 +16,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pytest
 
 from orthosis import EstimatorConfig
@@ -72,7 +73,7 @@ def test_written_subject_file_round_trips_and_carries_its_provenance(
     spec = check_subject(path)
     cfg = subject_config(spec, EstimatorConfig(), has_shear=False)
     assert cfg.seat == "fitted" and cfg.model_shear and not cfg.grf_shear
-    assert cfg.seat_law == tuple(good["estimator"]["seat_law"])
+    assert np.array_equal(cfg.seat_law, good["estimator"]["seat_law"])
     assert math.isclose(cfg.body.m3, good["body"]["m3"])
 
 

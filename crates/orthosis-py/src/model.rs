@@ -3,69 +3,28 @@
 use numpy::ndarray::Array3;
 use numpy::{AllowTypeChange, PyArray1, PyArray2, PyArray3, PyArrayLikeDyn, PyUntypedArrayMethods};
 use orthosis_estimator::model::{BASE_PARAMETERS, WRENCH_ROWS};
-use orthosis_estimator::{Matrix2, Model, SeatKind, SeatLaw, SeatModel, Vector2};
+use orthosis_estimator::{Labelled, Matrix2, Model, SeatKind, SeatLaw, SeatModel, Vector2};
 use pyo3::prelude::*;
 
 use crate::convert::vec2;
-use crate::error::{config_error, param_error};
+use crate::error::{py_err, ConfigError, NumericalError, ShapeError};
 use crate::params::PyBodyParams;
 
 type Arr<'py> = PyArrayLikeDyn<'py, f64, AllowTypeChange>;
 
-/// Parses a seat name.
-pub fn seat_kind(py: Python<'_>, name: &str) -> PyResult<SeatKind> {
-    match name {
-        "balanced" => Ok(SeatKind::Balanced),
-        "literal" => Ok(SeatKind::Literal),
-        "none" => Ok(SeatKind::None),
-        "fitted" => Ok(SeatKind::Fitted),
-        other => Err(config_error(
-            py,
-            format!(
-                "unknown seat `{other}`: use \"balanced\", \"literal\", \"none\" or \"fitted\""
-            ),
-        )),
-    }
-}
-
-/// The name of a seat kind.
-pub fn seat_name(k: SeatKind) -> &'static str {
-    match k {
-        SeatKind::Balanced => "balanced",
-        SeatKind::Literal => "literal",
-        SeatKind::None => "none",
-        SeatKind::Fitted => "fitted",
-    }
-}
-
-/// A seat law from `(c_v, c_h, h_SO)` (N/m^2, N/m^2, m).
-pub fn seat_law(law: (f64, f64, f64)) -> SeatLaw {
-    SeatLaw {
-        vertical_n_per_m2: law.0,
-        horizontal_n_per_m2: law.1,
-        seat_off_height_m: law.2,
-    }
-}
-
 /// `(N, 2)` rows of a float array-like, each finite.
-fn rows2(py: Python<'_>, name: &str, a: &Arr<'_>) -> PyResult<Vec<Vector2>> {
+fn rows2(name: &str, a: &Arr<'_>) -> PyResult<Vec<Vector2>> {
     let shape = a.shape();
     if shape.len() != 2 || shape.get(1) != Some(&2) {
-        return Err(crate::error::shape_error(
-            py,
-            format!("`{name}` must have shape (N, 2), got {shape:?}"),
-        ));
+        return Err(ShapeError::new_err(format!(
+            "`{name}` must have shape (N, 2), got {shape:?}"
+        )));
     }
-    let v = a.as_array();
     let mut out = Vec::with_capacity(shape[0]);
-    for r in v.outer_iter() {
+    for r in a.as_array().outer_iter() {
         let x = Vector2::new(r[0], r[1]);
         if !(x.x.is_finite() && x.y.is_finite()) {
-            return Err(crate::error::error(
-                py,
-                "NumericalError",
-                format!("`{name}` must be finite"),
-            ));
+            return Err(NumericalError::new_err(format!("`{name}` must be finite")));
         }
         out.push(x);
     }
@@ -87,8 +46,9 @@ pub fn m2<'py>(py: Python<'py>, m: Matrix2) -> Bound<'py, PyArray2<f64>> {
 /// ----------
 /// body : BodyParams
 ///     Segment parameters; the seat is built from its seated pose (phi1_0, phi2_0).
-/// seat : {"balanced", "literal", "none"}
-///     Eq. (19) balanced (default, both torques vanish seated), as printed, or no seat.
+/// seat : {"balanced", "literal", "none", "fitted"}
+///     Eq. (19) balanced (default, both torques vanish seated), as printed, no seat, or fitted
+///     (the coefficients of `seat_law`).
 /// seat_clearance : float
 ///     h_SO - z3,0 (m), default 0.08.
 /// seat_law : tuple of float, optional
@@ -102,25 +62,23 @@ impl PyModel {
     #[new]
     #[pyo3(signature = (body, seat="balanced", seat_clearance=0.08, seat_law=None))]
     fn new(
-        py: Python<'_>,
         body: &PyBodyParams,
         seat: &str,
         seat_clearance: f64,
-        seat_law: Option<(f64, f64, f64)>,
+        seat_law: Option<[f64; 3]>,
     ) -> PyResult<Self> {
-        let kind = seat_kind(py, seat)?;
+        let kind = SeatKind::parse(seat).map_err(py_err)?;
         match (kind, seat_law) {
-            (SeatKind::Fitted, Some(law)) => SeatModel::from_law(&self::seat_law(law))
+            (SeatKind::Fitted, Some(law)) => SeatModel::from_law(&SeatLaw::from_array(law))
                 .map(|s| Self(Model::with_seat(body.0, s)))
-                .map_err(|e| param_error(py, e)),
-            (SeatKind::Fitted, None) => Err(config_error(
-                py,
+                .map_err(py_err),
+            (SeatKind::Fitted, None) => Err(ConfigError::new_err(
                 "seat=\"fitted\" needs seat_law=(c_v, c_h, h_SO)",
             )),
-            (_, Some(_)) => Err(config_error(py, "seat_law needs seat=\"fitted\"")),
+            (_, Some(_)) => Err(ConfigError::new_err("seat_law needs seat=\"fitted\"")),
             (kind, None) => Model::new(body.0, kind, seat_clearance)
                 .map(Self)
-                .map_err(|e| param_error(py, e)),
+                .map_err(py_err),
         }
     }
 
@@ -130,10 +88,10 @@ impl PyModel {
         PyBodyParams(*self.0.body())
     }
 
-    /// Seat form: "balanced", "literal" or "none".
+    /// Seat form: "balanced", "literal", "none" or "fitted".
     #[getter]
     fn seat(&self) -> &'static str {
-        seat_name(self.0.seat().kind())
+        self.0.seat().kind().label()
     }
 
     /// `(c_v, c_h, h_SO)` (N/m^2, N/m^2, m), eqs. (18)-(19).
@@ -144,7 +102,7 @@ impl PyModel {
 
     /// Kinematics (1): rows shank CoM, thigh CoM, hip; columns x, z (m). Shape (3, 2).
     fn positions<'py>(&self, py: Python<'py>, q: Arr<'py>) -> PyResult<Bound<'py, PyArray2<f64>>> {
-        let q = vec2(py, "q", q)?;
+        let q = vec2("q", q)?;
         let p = self.0.positions(&q);
         let a = numpy::ndarray::arr2(&[[p[0].x, p[0].y], [p[1].x, p[1].y], [p[2].x, p[2].y]]);
         Ok(PyArray2::from_owned_array(py, a))
@@ -156,7 +114,7 @@ impl PyModel {
         py: Python<'py>,
         q: Arr<'py>,
     ) -> PyResult<Bound<'py, PyArray2<f64>>> {
-        Ok(m2(py, self.0.mass_matrix(&vec2(py, "q", q)?)))
+        Ok(m2(py, self.0.mass_matrix(&vec2("q", q)?)))
     }
 
     /// `K(q, qd)` (N m), eq. (13): Coriolis, gravity and damping. Shape (2,).
@@ -166,10 +124,7 @@ impl PyModel {
         q: Arr<'py>,
         qd: Arr<'py>,
     ) -> PyResult<Bound<'py, PyArray1<f64>>> {
-        Ok(v2(
-            py,
-            self.0.bias(&vec2(py, "q", q)?, &vec2(py, "qd", qd)?),
-        ))
+        Ok(v2(py, self.0.bias(&vec2("q", q)?, &vec2("qd", qd)?)))
     }
 
     /// `F_u` (eq. 12). Shape (2, 2).
@@ -183,7 +138,7 @@ impl PyModel {
         py: Python<'py>,
         q: Arr<'py>,
     ) -> PyResult<Bound<'py, PyArray2<f64>>> {
-        Ok(m2(py, self.0.seat_matrix(&vec2(py, "q", q)?)))
+        Ok(m2(py, self.0.seat_matrix(&vec2("q", q)?)))
     }
 
     /// `[F_v, F_h]` (N), eqs. (16)-(17).
@@ -192,7 +147,7 @@ impl PyModel {
         py: Python<'py>,
         q: Arr<'py>,
     ) -> PyResult<Bound<'py, PyArray1<f64>>> {
-        Ok(v2(py, self.0.seat_forces(&vec2(py, "q", q)?)))
+        Ok(v2(py, self.0.seat_forces(&vec2("q", q)?)))
     }
 
     /// Forward dynamics `qdd` (rad/s^2) of `M qdd + K = F_u u + F_f f_seat`.
@@ -203,7 +158,7 @@ impl PyModel {
         qd: Arr<'py>,
         u: Arr<'py>,
     ) -> PyResult<Bound<'py, PyArray1<f64>>> {
-        let (q, qd, u) = (vec2(py, "q", q)?, vec2(py, "qd", qd)?, vec2(py, "u", u)?);
+        let (q, qd, u) = (vec2("q", q)?, vec2("qd", qd)?, vec2("u", u)?);
         Ok(v2(py, self.0.forward(&q, &qd, &u)))
     }
 
@@ -215,11 +170,7 @@ impl PyModel {
         qd: Arr<'py>,
         qdd: Arr<'py>,
     ) -> PyResult<Bound<'py, PyArray1<f64>>> {
-        let (q, qd, qdd) = (
-            vec2(py, "q", q)?,
-            vec2(py, "qd", qd)?,
-            vec2(py, "qdd", qdd)?,
-        );
+        let (q, qd, qdd) = (vec2("q", q)?, vec2("qd", qd)?, vec2("qdd", qdd)?);
         Ok(v2(py, self.0.inverse(&q, &qd, &qdd)))
     }
 
@@ -231,11 +182,7 @@ impl PyModel {
         qd: Arr<'py>,
         qdd: Arr<'py>,
     ) -> PyResult<Bound<'py, PyArray1<f64>>> {
-        let (q, qd, qdd) = (
-            vec2(py, "q", q)?,
-            vec2(py, "qd", qd)?,
-            vec2(py, "qdd", qdd)?,
-        );
+        let (q, qd, qdd) = (vec2("q", q)?, vec2("qd", qd)?, vec2("qdd", qdd)?);
         Ok(v2(py, self.0.ankle_reaction(&q, &qd, &qdd)))
     }
 
@@ -254,21 +201,15 @@ impl PyModel {
         qd: Arr<'py>,
         qdd: Arr<'py>,
     ) -> PyResult<Bound<'py, PyArray3<f64>>> {
-        let (q, qd, qdd) = (
-            rows2(py, "q", &q)?,
-            rows2(py, "qd", &qd)?,
-            rows2(py, "qdd", &qdd)?,
-        );
+        let (q, qd, qdd) = (rows2("q", &q)?, rows2("qd", &qd)?, rows2("qdd", &qdd)?);
         if qd.len() != q.len() || qdd.len() != q.len() {
-            return Err(crate::error::shape_error(
-                py,
+            return Err(ShapeError::new_err(
                 "`q`, `qd` and `qdd` must have the same number of rows",
             ));
         }
         let mut out = Array3::<f64>::zeros((q.len(), WRENCH_ROWS, BASE_PARAMETERS));
-        for (k, mut m) in out.outer_iter_mut().enumerate() {
-            let y = self.0.regressor(&q[k], &qd[k], &qdd[k]);
-            for (i, row) in y.iter().enumerate() {
+        for (((mut m, q), qd), qdd) in out.outer_iter_mut().zip(&q).zip(&qd).zip(&qdd) {
+            for (i, row) in self.0.regressor(q, qd, qdd).iter().enumerate() {
                 for (j, v) in row.iter().enumerate() {
                     m[[i, j]] = *v;
                 }
@@ -284,11 +225,10 @@ impl PyModel {
         py: Python<'py>,
         q: Arr<'py>,
     ) -> PyResult<Bound<'py, PyArray3<f64>>> {
-        let q = rows2(py, "q", &q)?;
+        let q = rows2("q", &q)?;
         let mut out = Array3::<f64>::zeros((q.len(), WRENCH_ROWS, 2));
-        for (k, mut m) in out.outer_iter_mut().enumerate() {
-            let y = self.0.seat_regressor(&q[k]);
-            for (i, row) in y.iter().enumerate() {
+        for (mut m, q) in out.outer_iter_mut().zip(&q) {
+            for (i, row) in self.0.seat_regressor(q).iter().enumerate() {
                 for (j, v) in row.iter().enumerate() {
                     m[[i, j]] = *v;
                 }
@@ -298,11 +238,11 @@ impl PyModel {
     }
 
     /// Kinetic plus potential energy (J), eqs. (3)-(4), potential zero at the ankle.
-    fn energy(&self, py: Python<'_>, q: Arr<'_>, qd: Arr<'_>) -> PyResult<f64> {
-        Ok(self.0.energy(&vec2(py, "q", q)?, &vec2(py, "qd", qd)?))
+    fn energy(&self, q: Arr<'_>, qd: Arr<'_>) -> PyResult<f64> {
+        Ok(self.0.energy(&vec2("q", q)?, &vec2("qd", qd)?))
     }
 
     fn __repr__(&self) -> String {
-        format!("Model(seat={:?})", seat_name(self.0.seat().kind()))
+        format!("Model(seat={:?})", self.0.seat().kind().label())
     }
 }

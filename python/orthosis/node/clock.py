@@ -31,7 +31,10 @@ class CycleClock(Protocol):
         """Fix the origin ``t0`` if it is not fixed yet (called once, before the first cycle)."""
 
     def begin_cycle(self, n: int) -> None:
-        """Mark the start of cycle ``n``'s collection of frames."""
+        """Wait for (a simulated clock: move to) cycle ``n``'s sample instant ``t_n``.
+
+        The node sends the SYNC of cycle ``n`` then, before any computation.
+        """
 
     def now_us(self) -> int:
         """Return the current time, us since ``t0``."""
@@ -81,7 +84,15 @@ class WallClock:
             self.t0_ns = time.perf_counter_ns()
 
     def begin_cycle(self, n: int) -> None:
-        """Nothing to do: the wall clock runs by itself."""
+        """Sleep until cycle ``n``'s sample instant ``t_n`` (at once when it has passed)."""
+        if self.t0_ns is None:
+            raise ConfigError("clock: start() was not called")
+        target_ns = self.t0_ns + n * self.dt_us * 1000
+        while True:
+            left_ns = target_ns - time.perf_counter_ns()
+            if left_ns <= 0:
+                return
+            time.sleep(left_ns * 1e-9)
 
     def now_us(self) -> int:
         """Microseconds since ``t0``."""

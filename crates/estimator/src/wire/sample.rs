@@ -18,10 +18,10 @@ pub struct SampleFrames {
 }
 
 impl SampleFrames {
-    /// The frames that carry `sample` (its time is not sent: a frame is sampled at its cycle's
-    /// instant). An input the sample marks invalid goes out with its sensor's fault flag set and
-    /// its value as it is.
-    pub fn new(sample: &Sample) -> Self {
+    /// The frames that carry `sample`, taken on the SYNC with counter `sync` (echoed in both
+    /// frames: it tells the estimator the sample; the time itself is not sent). An input the
+    /// sample marks invalid goes out with its sensor's fault flag set and its value as it is.
+    pub fn new(sample: &Sample, sync: Option<AliveCounter>) -> Self {
         let InsoleForces {
             toe_normal_n,
             heel_normal_n,
@@ -32,11 +32,13 @@ impl SampleFrames {
             encoder: JointEncoder {
                 ankle_fault: !sample.valid.ankle,
                 knee_fault: !sample.valid.knee,
+                sync_counter: sync,
                 ankle_angle_rad: sample.ankle_angle_rad,
                 knee_flexion_rad: sample.knee_flexion_rad,
             },
             insole: Insole {
                 fault: !sample.valid.insole,
+                sync_counter: sync,
                 toe_normal_n,
                 heel_normal_n,
                 toe_shear_n,
