@@ -58,7 +58,8 @@ def test_check_fails_over_budget_and_passes_under() -> None:
     ok, lines = check(dict.fromkeys(TARGETS, 5000.0), _budget(5461, 4550))
     assert ok and all(line.endswith("ok") for line in lines)
     ok, lines = check(
-        {TARGETS[0]: 5462.0, TARGETS[1]: 100.0, TARGETS[2]: 5000.0}, _budget(5461, 4550)
+        {TARGETS[0]: 5462.0, TARGETS[1]: 100.0, **dict.fromkeys(TARGETS[2:], 5000.0)},
+        _budget(5461, 4550),
     )
     assert not ok
     assert "FAILED" in lines[0]

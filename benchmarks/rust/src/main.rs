@@ -5,8 +5,8 @@
 //! orthosis-bench count --target NAME --steps N                 N untimed steps (for callgrind)
 //! orthosis-bench golden                                        the golden lines (tests/golden.rs)
 //! ```
-//! Targets: `bundle`, `ekf`, `svf_id`, `grf`, `node_cycle`; `count` also `bundle_model_shear`
-//! (see `targets.rs`).
+//! Targets: `bundle`, `ekf`, `svf_id`, `grf`, `node_cycle`, `node_catchup`; `count` also
+//! `bundle_model_shear` (see `targets.rs`).
 //!
 //! Allocations are counted by this binary's global allocator while a unit's timed loop runs.
 
@@ -18,7 +18,8 @@ use std::time::Instant;
 
 use orthosis_bench::stats::Summary;
 use orthosis_bench::targets::{
-    BundleModelShearUnit, BundleUnit, EkfUnit, GrfUnit, Inputs, NodeUnit, SvfIdUnit, Unit,
+    BundleModelShearUnit, BundleUnit, EkfUnit, GrfUnit, Inputs, NodeCatchUpUnit, NodeUnit,
+    SvfIdUnit, Unit,
 };
 use orthosis_bench::timer::{ticks, Clock};
 use orthosis_bench::trajectory::TrajectoryOptions;
@@ -187,8 +188,15 @@ fn time_all(args: &Args) -> Result<(), String> {
         time_unit(&mut BundleUnit::new(inputs.clone()), &clock, warmup, steps),
         time_unit(&mut EkfUnit::new(inputs.clone()), &clock, warmup, steps),
         time_unit(&mut SvfIdUnit::new(inputs.clone()), &clock, warmup, steps),
-        time_unit(&mut GrfUnit::new(inputs), &clock, warmup, steps),
+        time_unit(&mut GrfUnit::new(inputs.clone()), &clock, warmup, steps),
         time_unit(&mut node, &clock, warmup, steps),
+        // One step is a group of 9 cycles ending in the worst cycle (9 samples stepped).
+        time_unit(
+            &mut NodeCatchUpUnit::new(inputs),
+            &clock,
+            warmup / NodeCatchUpUnit::GROUP,
+            steps / NodeCatchUpUnit::GROUP,
+        ),
     ];
     // The node must have run its normal path: every frame accepted, assisting, no fault.
     let out = node.cycle_output(warmup + 2 * steps);
@@ -253,6 +261,7 @@ fn count(args: &Args) -> Result<(), String> {
         "svf_id" => count_unit(SvfIdUnit::new(inputs), steps),
         "grf" => count_unit(GrfUnit::new(inputs), steps),
         "node_cycle" => count_unit(NodeUnit::new(inputs), steps),
+        "node_catchup" => count_unit(NodeCatchUpUnit::new(inputs), steps),
         other => return Err(format!("unknown target {other}")),
     };
     println!("{} steps of {}: checksum {acc:?}", steps, args.target);

@@ -38,6 +38,10 @@ fn repr(x: &Bound<'_, PyAny>) -> String {
     }
 }
 
+/// One stepped sample as Python sees it: (sample, complete, (ankle, knee, insole) valid,
+/// [ID, GRF, OBS] knee torque (N m), (id_valid, grf_valid, obs_valid)).
+type SteppedRow = (u64, bool, (bool, bool, bool), [f64; 3], (bool, bool, bool));
+
 /// The result of one `NodeCore.cycle` call.
 #[pyclass(
     name = "CycleResult",
@@ -50,7 +54,7 @@ pub struct PyCycleResult {
     verdicts: Vec<u16>,
     command_id: u16,
     call_ns: u64,
-    stepped: Vec<(u64, bool, (bool, bool, bool), [f64; 3], (bool, bool, bool))>,
+    stepped: Vec<SteppedRow>,
 }
 
 #[pymethods]
@@ -81,7 +85,7 @@ impl PyCycleResult {
     /// (id_valid, grf_valid, obs_valid))``; `complete`: every reading arrived within the
     /// horizon.
     #[getter]
-    fn stepped(&self) -> Vec<(u64, bool, (bool, bool, bool), [f64; 3], (bool, bool, bool))> {
+    fn stepped(&self) -> Vec<SteppedRow> {
         self.stepped.clone()
     }
     /// Duration of the core call `Node::cycle` itself (ns), measured in Rust.
@@ -263,14 +267,17 @@ impl PyNodeCore {
 
     /// One cycle. `frames`: list of `(can_id, data)` received for this cycle in arrival order;
     /// `last_call_us`: the previous call's duration (overrun check); `missed_deadline`: the
-    /// previous command went out late. Never raises for bad frames.
-    #[pyo3(signature = (cycle, frames, last_call_us=0.0, missed_deadline=false))]
+    /// previous command went out late; `sync_late`: this cycle's SYNC went out too late after
+    /// the sample instant for its readings to be used (they are LATE, the sample lost). Never
+    /// raises for bad frames.
+    #[pyo3(signature = (cycle, frames, last_call_us=0.0, missed_deadline=false, sync_late=false))]
     fn cycle(
         &mut self,
         cycle: &Bound<'_, PyAny>,
         frames: &Bound<'_, PyAny>,
         last_call_us: f64,
         missed_deadline: bool,
+        sync_late: bool,
     ) -> PyResult<PyCycleResult> {
         let cycle: u64 = cycle.extract().map_err(|_| {
             ParameterError::new_err(format!(
@@ -312,6 +319,9 @@ impl PyNodeCore {
         // The per-cycle core call itself (decode, check, estimate, supervise, shape, encode),
         // timed in Rust: the figure the overrun check and the timing reports use (DESIGN.md
         // section 8), free of the Python-side argument conversion and of the interpreter.
+        if sync_late {
+            self.inner.sync_late();
+        }
         let started = std::time::Instant::now();
         let out = self.inner.cycle(
             cycle,
