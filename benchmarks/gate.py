@@ -33,10 +33,11 @@ from callgrind import (
 
 ROOT = Path(__file__).resolve().parents[1]
 BUDGET_FILE = ROOT / "benchmarks" / "budget.json"
-#: Targets under the gate: the bundle step, the node's full per-cycle call, and the node's worst
+#: Targets under the gate: the bundle step, the node's full per-cycle call, the node's worst
 #: cycle (9 samples stepped at once after a delay, with the 8 waiting cycles before it: one step
-#: of ``node_catchup`` is such a group of 9 cycles).
-TARGETS = ("bundle", "node_cycle", "node_catchup")
+#: of ``node_catchup`` is such a group of 9 cycles), and the bundle step with the model shear in
+#: the GRF input (a calibrated model on an insole without shear).
+TARGETS = ("bundle", "node_cycle", "node_catchup", "bundle_model_shear")
 #: Step counts per target where they differ from the default (whole periods of the trajectory:
 #: a ``node_catchup`` step is 9 cycles).
 TARGET_STEPS = {"node_catchup": (PERIOD // 9, PERIOD)}

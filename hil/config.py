@@ -62,6 +62,9 @@ class RigConfig:
         Paced only: run the plant's and the node's threads under SCHED_FIFO where permitted
         (:func:`orthosis.node.set_realtime_priority`); :attr:`RunResult.realtime` says whether
         they got it.
+    subject : pathlib.Path, optional
+        A subject file (``orthosis calibrate``) whose model the estimators use instead of the
+        scenario's; checked as ``orthosis node --subject`` checks it.
     """
 
     scenario: str = "cop-step"
@@ -80,6 +83,7 @@ class RigConfig:
     call_cost_us: float = 0.0
     node_options: tuple[tuple[str, Any], ...] = ()
     realtime: bool = True
+    subject: Path | None = None
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.assist_ratio) and self.assist_ratio >= 0.0):
@@ -102,6 +106,14 @@ class RigConfig:
             overrides["controller.duration_s"] = float(self.duration_s)
         return load_scenario(self.scenario, overrides, seed=self.seed)
 
+    def estimator_config(self, scenario: Scenario) -> Any:
+        """Build the estimators' configuration: the scenario's, or the checked subject file's."""
+        if self.subject is None:
+            return scenario.estimator_config()
+        from orthosis.calibration.subject import check_subject, subject_config
+
+        return subject_config(check_subject(self.subject), scenario.estimator_config())
+
     def node_kwargs(self) -> dict[str, Any]:
         """Keyword arguments of :class:`orthosis.NodeConfig` besides the estimator."""
         return {"assist_ratio": self.assist_ratio, "source": self.source, **dict(self.node_options)}
@@ -113,10 +125,11 @@ class RigConfig:
         d["log_path"] = None if self.log_path is None else str(self.log_path)
         d["overrides"] = [list(kv) for kv in self.overrides]
         d["node_options"] = [list(kv) for kv in self.node_options]
+        d["subject"] = None if self.subject is None else str(self.subject)
         return d
 
 
-def node_config(scenario: Scenario, kwargs: dict[str, Any]) -> Any:
+def node_config(scenario: Scenario, kwargs: dict[str, Any], estimator: Any = None) -> Any:
     """Build the node core's configuration: the scenario's estimators and the node settings.
 
     Parameters
@@ -125,9 +138,13 @@ def node_config(scenario: Scenario, kwargs: dict[str, Any]) -> Any:
         Gives the estimators' model (:meth:`Scenario.estimator_config`).
     kwargs : dict
         Keyword arguments of :class:`orthosis.NodeConfig` (assist ratio, source, limits, ...).
+    estimator : orthosis.EstimatorConfig, optional
+        The estimators' configuration instead of the scenario's (a subject file's).
 
     Returns
     -------
     orthosis.NodeConfig
     """
-    return _core.NodeConfig(estimator=scenario.estimator_config(), **kwargs)
+    if estimator is None:
+        estimator = scenario.estimator_config()
+    return _core.NodeConfig(estimator=estimator, **kwargs)

@@ -217,7 +217,7 @@ class RunResult:
         if self.decoded is None or self.decoded_valid is None:
             return {name: None for name in ESTIMATORS}
         st = self.stepped()
-        est = _core.Estimator(self.scenario.estimator_config())
+        est = _core.Estimator(self.config.estimator_config(self.scenario))
         window = est.id_settle_samples
         n = min(self.cycles, self.decoded.shape[0])
         off = est.run(self.decoded[:n], self.decoded_valid[:n], t0_us=0)

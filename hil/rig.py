@@ -175,7 +175,8 @@ class Rig:
         self.n_cycles = int(self.plant.n_cycles)
         self.dt_us = dt_us = round(scenario.dt_s * 1e6)
         self.node_kwargs = config.node_kwargs()
-        self.core = _core.NodeCore(node_config(scenario, self.node_kwargs))
+        self.estimator_config = config.estimator_config(scenario)
+        self.core = _core.NodeCore(node_config(scenario, self.node_kwargs, self.estimator_config))
         seed = scenario.seed if config.seed is None else config.seed
         self.overruns = OverrunFaults(config.faults, seed)
         self.clock: LockstepClock | PacedClock = (

@@ -75,7 +75,7 @@ def run(config: RigConfig) -> RunResult:
 
     plant, node, plant_node = rig.plant, rig.node, rig.plant_node
     truth = plant.record()
-    offline = _core.Estimator(scenario.estimator_config()).run(
+    offline = _core.Estimator(rig.estimator_config).run(
         truth["samples"], truth["valid"], t0_us=0
     )
     history = node.history.arrays()

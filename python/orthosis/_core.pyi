@@ -47,7 +47,7 @@ __all__ = [
 
 __version__: str
 
-_Seat: TypeAlias = Literal["balanced", "literal", "none"]
+_Seat: TypeAlias = Literal["balanced", "literal", "none", "fitted"]
 _Source: TypeAlias = Literal["OBS", "GRF", "ID"]
 _Mode: TypeAlias = Literal["OFF", "ASSIST", "DEGRADED", "ZERO_TORQUE"]
 _State: TypeAlias = Literal["INIT", "CALIBRATING", "STANDBY", "ASSIST", "DEGRADED", "SAFE_STOP"]
@@ -162,7 +162,11 @@ class Model:
     """The double-inverted-pendulum leg with seat forces (paper eqs. 1-20)."""
 
     def __new__(
-        cls, body: BodyParams, seat: _Seat = "balanced", seat_clearance: float = 0.08
+        cls,
+        body: BodyParams,
+        seat: _Seat = "balanced",
+        seat_clearance: float = 0.08,
+        seat_law: tuple[float, float, float] | None = None,
     ) -> Self: ...
     @property
     def body(self) -> BodyParams: ...
@@ -181,6 +185,9 @@ class Model:
     def ankle_reaction(
         self, q: ArrayLike, qd: ArrayLike, qdd: ArrayLike
     ) -> NDArray[np.float64]: ...
+    def base_parameters(self) -> NDArray[np.float64]: ...
+    def regressor(self, q: ArrayLike, qd: ArrayLike, qdd: ArrayLike) -> NDArray[np.float64]: ...
+    def seat_regressor(self, q: ArrayLike) -> NDArray[np.float64]: ...
     def energy(self, q: ArrayLike, qd: ArrayLike) -> float: ...
 
 @final
@@ -224,6 +231,7 @@ class EstimatorConfig:
         body: BodyParams | None = None,
         foot: FootParams | None = None,
         seat: _Seat = "balanced",
+        seat_law: ArrayLike | None = None,
         seat_clearance: float = 0.08,
         cutoff_hz: float = 40.0,
         dt: float = 0.001,
@@ -231,6 +239,8 @@ class EstimatorConfig:
         measurement_noise: ArrayLike | None = None,
         grf_shear: bool = True,
         grf_inertia: bool = False,
+        model_shear: bool = False,
+        model_shear_cutoff_hz: float = 15.0,
         seat_calibration: bool = False,
         calibration_samples: int = 50,
     ) -> Self: ...
@@ -240,6 +250,8 @@ class EstimatorConfig:
     def foot(self) -> FootParams: ...
     @property
     def seat(self) -> _Seat: ...
+    @property
+    def seat_law(self) -> NDArray[np.float64]: ...
     @property
     def seat_clearance(self) -> float: ...
     @property
@@ -254,6 +266,10 @@ class EstimatorConfig:
     def grf_shear(self) -> bool: ...
     @property
     def grf_inertia(self) -> bool: ...
+    @property
+    def model_shear(self) -> bool: ...
+    @property
+    def model_shear_cutoff_hz(self) -> float: ...
     @property
     def seat_calibration(self) -> bool: ...
     @property

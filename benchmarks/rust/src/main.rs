@@ -5,7 +5,8 @@
 //! orthosis-bench count --target NAME --steps N                 N untimed steps (for callgrind)
 //! orthosis-bench golden                                        the golden lines (tests/golden.rs)
 //! ```
-//! Targets: `bundle`, `ekf`, `svf_id`, `grf`, `node_cycle`, `node_catchup` (see `targets.rs`).
+//! Targets: `bundle`, `ekf`, `svf_id`, `grf`, `node_cycle`, `node_catchup`; `count` also
+//! `bundle_model_shear` (see `targets.rs`).
 //!
 //! Allocations are counted by this binary's global allocator while a unit's timed loop runs.
 
@@ -17,7 +18,8 @@ use std::time::Instant;
 
 use orthosis_bench::stats::Summary;
 use orthosis_bench::targets::{
-    BundleUnit, EkfUnit, GrfUnit, Inputs, NodeCatchUpUnit, NodeUnit, SvfIdUnit, Unit,
+    BundleModelShearUnit, BundleUnit, EkfUnit, GrfUnit, Inputs, NodeCatchUpUnit, NodeUnit,
+    SvfIdUnit, Unit,
 };
 use orthosis_bench::timer::{ticks, Clock};
 use orthosis_bench::trajectory::TrajectoryOptions;
@@ -254,6 +256,7 @@ fn count(args: &Args) -> Result<(), String> {
     let inputs = Inputs::new(&TrajectoryOptions::default());
     let acc = match args.target.as_str() {
         "bundle" => count_unit(BundleUnit::new(inputs), steps),
+        "bundle_model_shear" => count_unit(BundleModelShearUnit::new(inputs), steps),
         "ekf" => count_unit(EkfUnit::new(inputs), steps),
         "svf_id" => count_unit(SvfIdUnit::new(inputs), steps),
         "grf" => count_unit(GrfUnit::new(inputs), steps),

@@ -8,10 +8,10 @@
 use nalgebra::Vector3;
 
 use crate::grf::{FootParams, GrfEstimator, InsoleForces};
-use crate::model::Model;
+use crate::model::{Model, Trig};
 use crate::observer::{EncoderMeasurement, Observer, ObserverConfig, State, STATE_DIM};
 use crate::params::{BodyParams, ParamError};
-use crate::seat::{SeatKind, SeatModel};
+use crate::seat::{SeatKind, SeatLaw, SeatModel};
 use crate::settings::{Count, Field, Rule, Settings, Slot};
 use crate::svf::Svf;
 pub use crate::svf::SETTLE_TIME_CONSTANTS;
@@ -81,8 +81,11 @@ pub struct EstimatorConfig {
     pub body: BodyParams,
     /// Foot and insole geometry.
     pub foot: FootParams,
-    /// Form of eq. (19).
+    /// Form of eq. (19); [`SeatKind::Fitted`] takes the coefficients from `seat_law`.
     pub seat: SeatKind,
+    /// The seat's coefficients `[c_v, c_h, h_SO]` (N/m^2, N/m^2, m) when `seat` is
+    /// [`SeatKind::Fitted`] (e.g. identified from a calibration recording); all zero otherwise.
+    pub seat_law: [f64; 3],
     /// `h_SO - z3,0` (m).
     pub seat_clearance_m: f64,
     /// SVF cut-off (Hz).
@@ -95,6 +98,14 @@ pub struct EstimatorConfig {
     pub grf_shear: bool,
     /// GRF keeps the `phi1''` term of (27), with the SVF's acceleration.
     pub grf_inertia: bool,
+    /// Where the insole gives no shear (`grf_shear` false), the GRF input takes the model's shear
+    /// instead of zero: `F_x` of the ankle reaction ([`Model::ground_shear_t`]) on the angles, with
+    /// rates and accelerations from an own SVF pair at `model_shear_cutoff_hz`. Without effect
+    /// when `grf_shear` is true.
+    pub model_shear: bool,
+    /// Cut-off of the model shear's SVF pair (Hz): below the ID's, since accelerations carry the
+    /// encoders' noise straight into the shear.
+    pub model_shear_cutoff_hz: f64,
     /// Build the seat from the seated pose measured at start-up (mean of the first
     /// `calibration_samples` valid encoder samples) instead of `body`'s assumed pose.
     pub seat_calibration: bool,
@@ -108,12 +119,15 @@ impl Default for EstimatorConfig {
             body: BodyParams::reference(),
             foot: FootParams::DEFAULT,
             seat: SeatKind::Balanced,
+            seat_law: [0.0; 3],
             seat_clearance_m: 0.08,
             cutoff_hz: 40.0,
             dt: 1e-3,
             observer: ObserverConfig::default(),
             grf_shear: true,
             grf_inertia: false,
+            model_shear: false,
+            model_shear_cutoff_hz: 15.0,
             seat_calibration: false,
             calibration_samples: 50,
         }
@@ -128,7 +142,16 @@ impl Settings for EstimatorConfig {
         visit(Field::new("body", body, Any, Slot::Body(&mut self.body)));
         let foot = "Foot and insole geometry.";
         visit(Field::new("foot", foot, Any, Slot::Foot(&mut self.foot)));
-        visit(Field::choice("seat", "Form of eq. (19).", &mut self.seat));
+        let seat = "Form of eq. (19); \"fitted\" takes the coefficients from seat_law.";
+        visit(Field::choice("seat", seat, &mut self.seat));
+        let law =
+            "Fitted seat (c_v, c_h, h_SO) in (N/m^2, N/m^2, m); all zero unless seat is fitted.";
+        visit(Field::new(
+            "seat_law",
+            law,
+            Rule::Finite,
+            Slot::Floats(&mut self.seat_law),
+        ));
         let clearance = "h_SO - z3,0 (m).";
         visit(Field::float(
             "seat_clearance",
@@ -156,6 +179,15 @@ impl Settings for EstimatorConfig {
         ));
         let inertia = "GRF keeps the phi1'' term of eq. (27), with the SVF acceleration.";
         visit(Field::flag("grf_inertia", inertia, &mut self.grf_inertia));
+        let shear =
+            "Without measured shear (grf_shear false) the GRF input takes the model's shear.";
+        visit(Field::flag("model_shear", shear, &mut self.model_shear));
+        visit(Field::float(
+            "model_shear_cutoff_hz",
+            "Cut-off of the model shear's own SVF pair (Hz).",
+            Positive,
+            &mut self.model_shear_cutoff_hz,
+        ));
         let calibration = "Build the seat from the seated pose measured at start-up.";
         visit(Field::flag(
             "seat_calibration",
@@ -177,6 +209,27 @@ impl Settings for EstimatorConfig {
         }
         if !(1.0..=1e9).contains(&libm::round(self.dt * 1e6)) {
             return Err(ParamError::OutOfRange("dt"));
+        }
+        if self.model_shear_cutoff_hz * self.dt >= 0.5 {
+            return Err(ParamError::OutOfRange("model_shear_cutoff_hz"));
+        }
+        // A fitted seat has its coefficients and needs no seat calibration (which rebuilds a
+        // seat of eq. (19) from the measured pose); the other forms take none.
+        let given = self.seat_law != [0.0; 3];
+        match self.seat {
+            SeatKind::Fitted if !given => {
+                return Err(ParamError::OutOfRange("seat (fitted needs seat_law)"))
+            }
+            SeatKind::Fitted if self.seat_calibration => {
+                return Err(ParamError::OutOfRange(
+                    "seat_calibration (a fitted seat needs none)",
+                ))
+            }
+            SeatKind::Fitted => {
+                SeatModel::from_law(&SeatLaw::from_array(self.seat_law))?;
+            }
+            _ if given => return Err(ParamError::OutOfRange("seat_law (needs seat fitted)")),
+            _ => {}
         }
         Ok(())
     }
@@ -271,6 +324,8 @@ pub struct Estimator {
     cfg: EstimatorConfig,
     model: Model,
     svf: [Svf; 2],
+    shear_svf: [Svf; 2],
+    use_model_shear: bool,
     grf: GrfEstimator,
     obs: Observer,
     last: Estimates,
@@ -308,8 +363,15 @@ impl Estimator {
     /// Builds the bundle; validates the configuration ([`Settings::validate`]).
     pub fn new(cfg: EstimatorConfig) -> Result<Self, ParamError> {
         cfg.validate()?;
-        let model = Model::new(cfg.body, cfg.seat, cfg.seat_clearance_m)?;
+        let model = match cfg.seat {
+            SeatKind::Fitted => Model::with_seat(
+                cfg.body,
+                SeatModel::from_law(&SeatLaw::from_array(cfg.seat_law))?,
+            ),
+            kind => Model::new(cfg.body, kind, cfg.seat_clearance_m)?,
+        };
         let svf = Svf::new(cfg.cutoff_hz, cfg.dt)?;
+        let shear_svf = Svf::new(cfg.model_shear_cutoff_hz, cfg.dt)?;
         let obs = Observer::new(model, &cfg.observer, cfg.dt)?;
         let dt_us = libm::round(cfg.dt * 1e6);
         let b = cfg.body.values();
@@ -317,6 +379,8 @@ impl Estimator {
             cfg,
             model,
             svf: [svf, svf],
+            shear_svf: [shear_svf, shear_svf],
+            use_model_shear: cfg.model_shear && !cfg.grf_shear,
             grf: GrfEstimator::new(&cfg.body, cfg.foot, cfg.grf_shear, cfg.grf_inertia),
             obs,
             last: Estimates::EMPTY,
@@ -358,7 +422,7 @@ impl Estimator {
 
     /// Back to the state before the first sample (seat calibration restarts too).
     pub fn reset(&mut self) {
-        for s in &mut self.svf {
+        for s in self.svf.iter_mut().chain(self.shear_svf.iter_mut()) {
             s.reset();
         }
         self.obs.reset();
@@ -400,7 +464,7 @@ impl Estimator {
     /// Restarts the filters (SVF, ID, GRF hold, observer) from the next valid sample, keeping the
     /// seat model (measured or assumed): used after a re-enable.
     pub fn restart(&mut self) {
-        for s in &mut self.svf {
+        for s in self.svf.iter_mut().chain(self.shear_svf.iter_mut()) {
             s.reset();
         }
         self.obs.reset();
@@ -550,11 +614,10 @@ impl Estimator {
         let obs_settled = self.predict_run <= OBS_MAX_PREDICT_SAMPLES && self.obs_recover == 0;
 
         // ID (20) on the filtered angles.
-        let id = self.model.inverse(
-            &Vector2::new(y1.x, y2.x),
-            &Vector2::new(y1.y, y2.y),
-            &Vector2::new(y1.z, y2.z),
-        );
+        let trig = Trig::new(&Vector2::new(y1.x, y2.x));
+        let id = self
+            .model
+            .inverse_t(&trig, &Vector2::new(y1.y, y2.y), &Vector2::new(y1.z, y2.z));
         if both && id.x.is_finite() && id.y.is_finite() {
             e.id = id;
             e.id_valid = id_settled;
@@ -563,8 +626,20 @@ impl Estimator {
         }
 
         // GRF (26)-(27) with the angle the SVF was fed (measured or extrapolated).
+        // The shear of the GRF input: measured, the model's (on the ID's filtered angles, with the
+        // rates and accelerations of the own SVF pair), or none.
+        let shear_n = if self.cfg.grf_shear {
+            f.toe_shear_n + f.heel_shear_n
+        } else if self.use_model_shear {
+            let z1 = self.shear_svf[0].update(in1);
+            let z2 = self.shear_svf[1].update(in2);
+            self.model
+                .ground_shear_t(&trig, &Vector2::new(z1.y, z2.y), &Vector2::new(z1.z, z2.z))
+        } else {
+            0.0
+        };
         if insole_ok {
-            let g = self.grf.torques(f, in1, y1.z);
+            let g = self.grf.torques_with_shear(f, shear_n, in1, y1.z);
             if g.x.is_finite() && g.y.is_finite() {
                 e.grf = g;
                 self.have_insole = true;

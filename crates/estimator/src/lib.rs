@@ -66,6 +66,6 @@ pub use linalg::{Matrix2, Vector2};
 pub use model::Model;
 pub use observer::{Observer, ObserverConfig};
 pub use params::{BodyParams, BodyValues, ParamError};
-pub use seat::{SeatKind, SeatModel};
+pub use seat::{SeatKind, SeatLaw, SeatModel};
 pub use settings::{Labelled, Settings};
 pub use svf::Svf;

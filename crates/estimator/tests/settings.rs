@@ -207,7 +207,7 @@ fn labels_round_trip_and_errors_list_them() {
     let e = SeatKind::parse("paper").unwrap_err();
     assert_eq!(
         e.labels().collect::<Vec<_>>(),
-        ["balanced", "literal", "none"]
+        ["balanced", "literal", "none", "fitted"]
     );
 }
 
