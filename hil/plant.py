@@ -91,13 +91,17 @@ class PlantNode:
         self.decoded: list[list[float]] = []
         self._pending: list[can.Message] = []
 
-    def prepare(self, n: int) -> list[can.Message]:
+    def prepare(self, n: int, synced: bool = True) -> list[can.Message]:
         """Sample cycle `n` and encode its frames: drive feedback, encoders, insole.
 
         Parameters
         ----------
         n : int
             Cycle index.
+        synced : bool
+            The SYNC of sample `n` came (:meth:`take_sync`): the sensors sample on it and echo its
+            counter. Without it they take no sample this cycle (a sensor samples on a SYNC, not
+            on its own clock), and only the drive's feedback goes out.
 
         Returns
         -------
@@ -108,17 +112,52 @@ class PlantNode:
         counter = wire.alive_counter(self.prepared)
         self.prepared += 1
         feedback = _core.wire_encode("DriveFeedback", self.drive.feedback_signals(), counter)
-        # The sensors sample on the SYNC (the node's last command frame the drive took) and echo
-        # its counter (15 before the first): the node puts the readings into their sample
-        # whatever their arrival time.
-        sensors = wire.sample_frames(s, counter, sync=self.drive.last_counter)
-        self.sample_syncs.append(self.drive.last_counter)
+        # The node puts the readings into the sample whose SYNC they echo, whatever their
+        # arrival time.
+        sync = wire.alive_counter(n)
+        sensors = wire.sample_frames(s, counter, sync=sync)
+        self.sample_syncs.append(sync if synced else 15)
         self.decoded.append(decoded_sample([data for _, data in sensors]))
+        frames = [(self.feedback_id, feedback), *(sensors if synced else [])]
         self._pending = [
             FrameMessage(arbitration_id=can_id, is_extended_id=False, data=data)
-            for can_id, data in [(self.feedback_id, feedback), *sensors]
+            for can_id, data in frames
         ]
         return self._pending
+
+    def take_sync(self, n: int, t_us: int, timeout_s: float = 0.0) -> bool:
+        """Receive what the node sent until the SYNC of sample `n` has come, or `timeout_s`.
+
+        The SYNC of sample `n` is the node's `n`-th command frame (counting from 0): its alive
+        counter is ``wire.alive_counter(n)``. The drive takes every command on the way; what else
+        is queued is taken without waiting.
+
+        Parameters
+        ----------
+        n : int
+            Cycle index.
+        t_us : int
+            Current time, us (the drive's watchdog clock).
+        timeout_s : float
+            Longest wait for the SYNC, s.
+
+        Returns
+        -------
+        bool
+            Whether the SYNC of sample `n` came.
+        """
+        want = wire.alive_counter(n)
+        seen = self.drive.last_counter == want and self.drive.accepted > n
+        deadline = time.perf_counter() + timeout_s
+        while True:
+            wait = 0.0 if seen else max(0.0, deadline - time.perf_counter())
+            msg = self.bus.recv(wait)
+            if msg is None:
+                if seen or time.perf_counter() >= deadline:
+                    return seen
+                continue
+            if self.drive.receive(int(msg.arbitration_id), bytes(msg.data), t_us):
+                seen = seen or self.drive.last_counter == want
 
     def transmit(self) -> int:
         """Send the prepared frames now.

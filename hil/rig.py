@@ -67,7 +67,7 @@ Frame = tuple[int, bytes]
 Edit = Callable[[int, list[Frame]], list[Frame]]
 
 #: In a paced run the plant's sensors wait this long after the sample instant for the node's
-#: SYNC (its command frame, sent at the instant) before they sample on the last one, us.
+#: SYNC (its command frame, sent at the instant); without it they take no sample that cycle, us.
 PLANT_SYNC_WAIT_US = 400
 
 #: Thread switch interval during a paced run, s (CPython's default is 5 ms).
@@ -248,8 +248,8 @@ class Rig:
         clock.set_time_us(t_us)
         # SYNC n (the command of cycle n - 1): the drive applies it, the sensors sample on it.
         self.node.send_sync(n)
-        self.plant_node.take_commands(t_us)
-        pending = self.plant_node.prepare(n)
+        synced = self.plant_node.take_sync(n, t_us)
+        pending = self.plant_node.prepare(n, synced)
         if self.edit is not None:
             # prepare() returns the list transmit() sends: the edit replaces its content.
             edited = self.edit(n, [(int(m.arbitration_id), bytes(m.data)) for m in pending])
@@ -445,11 +445,11 @@ def _run_paced(
         for n in range(n_cycles):
             clock.wait_until(n * dt_us)
             # The sensors sample on the SYNC of cycle n (the node's command frame, sent at t_n):
-            # wait for it up to PLANT_SYNC_WAIT_US; when it is late they sample on the last one
-            # (and the node finds a second reading of that sample: REPEATED, this one lost).
+            # they wait for it up to PLANT_SYNC_WAIT_US; without it they take no sample (the node
+            # steps sample n without its readings once it leaves the horizon).
             until = n * dt_us + PLANT_SYNC_WAIT_US
-            plant_node.take_commands(clock.now_us(), timeout_s=clock.recv_timeout_s(until))
-            plant_node.prepare(n)
+            synced = plant_node.take_sync(n, clock.now_us(), clock.recv_timeout_s(until))
+            plant_node.prepare(n, synced)
             plant_send_ns[n] = plant_node.transmit()
             plant_node.advance(n, clock.now_us())
             if failure:

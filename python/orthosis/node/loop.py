@@ -39,6 +39,11 @@ INPUT_FRAMES: tuple[str, ...] = ("JointEncoder", "Insole", "DriveFeedback")
 #: (about 10 us) and the send.
 DEFAULT_CLOSE_GUARD_US = 300
 
+#: A SYNC sent later than this after its sample instant is late (us): the sensors sampled on it at
+#: an unknown time, so the core does not use their readings (`NodeCore.cycle(sync_late=True)`).
+#: A quarter of the 1 ms period.
+SYNC_LATE_US = 250
+
 #: Frames taken without waiting into a cycle whose inputs are all in (the core processes at most
 #: 32 per cycle and rejects the rest as OVERFLOW).
 MAX_DRAIN = 32
@@ -163,6 +168,9 @@ class EstimatorNode:
         self.realtime = False
         self._started = False
         self._sync_ns = 0
+        self._sync_late_us = 0
+        #: Cycles whose SYNC went out more than SYNC_LATE_US after the sample instant.
+        self.sync_late_cycles = 0
 
     @property
     def phase_us(self) -> float:
@@ -284,6 +292,8 @@ class EstimatorNode:
             self._started = True
         self.clock.begin_cycle(n)
         self._sync_ns = self._send(n, self.command_id, self.core.sync_frame())
+        self._sync_late_us = self.clock.now_us() - n * self.clock.dt_us
+        self.sync_late_cycles += int(self._sync_late_us > SYNC_LATE_US)
         return self._sync_ns
 
     def run_cycle(self, n: int, sync_sent: bool = False) -> _core.CycleResult | None:
@@ -307,6 +317,9 @@ class EstimatorNode:
             self.clock.start()
             self._started = True
         sync_ns = self._sync_ns if sync_sent else self.send_sync(n)
+        # A SYNC that went out later than SYNC_LATE_US after the sample instant: the sensors
+        # sampled at an unknown time, and the core does not use their readings.
+        sync_late = self._sync_late_us > SYNC_LATE_US
         frames, complete = self._collect(n)
         passed = frames_of(frames)
         local_rejects = len(frames) - len(passed)
@@ -314,7 +327,11 @@ class EstimatorNode:
         res: _core.CycleResult | None
         try:
             res = self.core.cycle(
-                n, passed, last_call_us=self._last_call_us, missed_deadline=self._missed_previous
+                n,
+                passed,
+                last_call_us=self._last_call_us,
+                missed_deadline=self._missed_previous,
+                sync_late=sync_late,
             )
         except OrthosisError as exc:
             self.errors["core"] += 1
