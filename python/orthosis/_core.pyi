@@ -324,7 +324,11 @@ class Estimator:
         insole_valid: bool = True,
     ) -> Estimates: ...
     def run(
-        self, samples: ArrayLike, valid: ArrayLike | None = None, t0_us: int | None = None
+        self,
+        samples: ArrayLike,
+        valid: ArrayLike | None = None,
+        t0_us: int | None = None,
+        full: bool = True,
     ) -> dict[str, NDArray[Any]]: ...
     @property
     def last_time_us(self) -> int | None: ...

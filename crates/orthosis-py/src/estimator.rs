@@ -210,14 +210,17 @@ impl PyEstimator {
     /// reset estimator); a `t0_us` that does not follow the previous sample by dt raises
     /// `SampleTimeError` (call `reset()` first to start a new recording).
     /// Returns a dict of arrays: time_us, id, grf, obs, disturbance (N, 2), valid (N, 3),
-    /// innovation (N, 2) (rad), obs_updated (N,), state (N, 6), svf (N, 2, 3).
-    #[pyo3(signature = (samples, valid=None, t0_us=None))]
+    /// innovation (N, 2) (rad), obs_updated (N,), state (N, 6), svf (N, 2, 3); with
+    /// `full=False` only time_us, id, grf, obs, disturbance and valid (less to allocate and fill).
+    /// The GIL is released while the samples are stepped.
+    #[pyo3(signature = (samples, valid=None, t0_us=None, full=true))]
     fn run<'py>(
         &mut self,
         py: Python<'py>,
         samples: PyArrayLikeDyn<'py, f64, AllowTypeChange>,
         valid: Option<PyArrayLikeDyn<'py, bool, AllowTypeChange>>,
         t0_us: Option<i64>,
+        full: bool,
     ) -> PyResult<Bound<'py, PyDict>> {
         let shape = samples.shape().to_vec();
         if shape.len() != 2 || shape[1] != 6 {
@@ -271,51 +274,60 @@ impl PyEstimator {
         let mut grf = Array2::<f64>::zeros((n, 2));
         let mut obs = Array2::<f64>::zeros((n, 2));
         let mut dist = Array2::<f64>::zeros((n, 2));
-        let mut innov = Array2::<f64>::zeros((n, 2));
         let mut flags = Array2::<bool>::from_elem((n, 3), false);
-        let mut updated = Array1::<bool>::from_elem(n, false);
-        let mut state = Array2::<f64>::zeros((n, 6));
-        let mut svf = Array3::<f64>::zeros((n, 2, 3));
+        // The diagnostics (innovation, obs_updated, state, svf) only when asked for.
+        let m = if full { n } else { 0 };
+        let mut innov = Array2::<f64>::zeros((m, 2));
+        let mut updated = Array1::<bool>::from_elem(m, false);
+        let mut state = Array2::<f64>::zeros((m, 6));
+        let mut svf = Array3::<f64>::zeros((m, 2, 3));
         let est = &mut self.inner;
-        for i in 0..n {
-            let row = [
-                x[[i, 0]],
-                x[[i, 1]],
-                x[[i, 2]],
-                x[[i, 3]],
-                x[[i, 4]],
-                x[[i, 5]],
-            ];
-            let ok = match &v {
-                Some(v) => [v[[i, 0]], v[[i, 1]], v[[i, 2]]],
-                None => [true; 3],
-            };
-            let t = grid_time(origin, k0 + i as u64, dt_us);
-            let e = est.step(&sample(t, row, ok));
-            time[i] = t as i64;
-            for (arr, val) in [
-                (&mut id, e.id),
-                (&mut grf, e.grf),
-                (&mut obs, e.obs),
-                (&mut dist, e.disturbance),
-                (&mut innov, e.innovation),
-            ] {
-                arr[[i, 0]] = val.x;
-                arr[[i, 1]] = val.y;
-            }
-            flags[[i, 0]] = e.id_valid;
-            flags[[i, 1]] = e.grf_valid;
-            flags[[i, 2]] = e.obs_valid;
-            updated[i] = e.obs_updated;
-            for (j, s) in est.state().iter().enumerate() {
-                state[[i, j]] = *s;
-            }
-            for c in 0..2 {
-                for k in 0..3 {
-                    svf[[i, c, k]] = e.svf[c][k];
+        // The loop is pure Rust over borrowed views and owned outputs: other Python threads (the
+        // reader and writer of the neighbouring blocks) run meanwhile.
+        py.detach(|| {
+            for i in 0..n {
+                let row = [
+                    x[[i, 0]],
+                    x[[i, 1]],
+                    x[[i, 2]],
+                    x[[i, 3]],
+                    x[[i, 4]],
+                    x[[i, 5]],
+                ];
+                let ok = match &v {
+                    Some(v) => [v[[i, 0]], v[[i, 1]], v[[i, 2]]],
+                    None => [true; 3],
+                };
+                let t = grid_time(origin, k0 + i as u64, dt_us);
+                let e = est.step(&sample(t, row, ok));
+                time[i] = t as i64;
+                for (arr, val) in [
+                    (&mut id, e.id),
+                    (&mut grf, e.grf),
+                    (&mut obs, e.obs),
+                    (&mut dist, e.disturbance),
+                ] {
+                    arr[[i, 0]] = val.x;
+                    arr[[i, 1]] = val.y;
+                }
+                flags[[i, 0]] = e.id_valid;
+                flags[[i, 1]] = e.grf_valid;
+                flags[[i, 2]] = e.obs_valid;
+                if full {
+                    innov[[i, 0]] = e.innovation.x;
+                    innov[[i, 1]] = e.innovation.y;
+                    updated[i] = e.obs_updated;
+                    for (j, s) in est.state().iter().enumerate() {
+                        state[[i, j]] = *s;
+                    }
+                    for c in 0..2 {
+                        for k in 0..3 {
+                            svf[[i, c, k]] = e.svf[c][k];
+                        }
+                    }
                 }
             }
-        }
+        });
         self.grid = Some((origin, k0 + n as u64));
         let d = PyDict::new(py);
         d.set_item("time_us", PyArray1::from_owned_array(py, time))?;
@@ -323,11 +335,13 @@ impl PyEstimator {
         d.set_item("grf", PyArray2::from_owned_array(py, grf))?;
         d.set_item("obs", PyArray2::from_owned_array(py, obs))?;
         d.set_item("disturbance", PyArray2::from_owned_array(py, dist))?;
-        d.set_item("innovation", PyArray2::from_owned_array(py, innov))?;
         d.set_item("valid", PyArray2::from_owned_array(py, flags))?;
-        d.set_item("obs_updated", PyArray1::from_owned_array(py, updated))?;
-        d.set_item("state", PyArray2::from_owned_array(py, state))?;
-        d.set_item("svf", PyArray3::from_owned_array(py, svf))?;
+        if full {
+            d.set_item("innovation", PyArray2::from_owned_array(py, innov))?;
+            d.set_item("obs_updated", PyArray1::from_owned_array(py, updated))?;
+            d.set_item("state", PyArray2::from_owned_array(py, state))?;
+            d.set_item("svf", PyArray3::from_owned_array(py, svf))?;
+        }
         Ok(d)
     }
 

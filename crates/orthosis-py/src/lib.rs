@@ -4,6 +4,7 @@
 use pyo3::prelude::*;
 
 mod convert;
+mod csv;
 mod error;
 mod estimator;
 mod grf;
@@ -18,6 +19,7 @@ mod wire;
 fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     error::check(m.py())?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
+    m.add_function(wrap_pyfunction!(csv::format_csv, m)?)?;
     m.add_class::<params::PyBodyParams>()?;
     m.add_class::<params::PyFootParams>()?;
     m.add_class::<model::PyModel>()?;

@@ -16,7 +16,52 @@ from typing import IO, Any
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["AtomicOutput", "BlockWriter"]
+__all__ = ["AtomicOutput", "BlockWriter", "format_block"]
+
+#: The dtypes :func:`orthosis._core.format_csv` writes itself (others go through polars).
+_NATIVE = (np.dtype(np.float64), np.dtype(np.int8), np.dtype(np.bool_))
+
+
+def format_block(columns: dict[str, NDArray[Any]], *, header: bool) -> bytes:
+    """Return one block of CSV exactly as polars' ``write_csv`` writes it (booleans as 0/1).
+
+    Float64, int8 and bool columns (the estimates and their flags) are formatted by the core's
+    ``format_csv`` (the same shortest round-trip digits as polars, with the GIL released, strided
+    views without a copy); a block with another dtype goes through polars.
+
+    Parameters
+    ----------
+    columns : dict of str to ndarray
+        Column name to equal-length 1-D values.
+    header : bool
+        Start with the header line.
+
+    Returns
+    -------
+    bytes
+        The block's lines.
+    """
+    if all(np.asarray(v).dtype in _NATIVE for v in columns.values()) and all(
+        _plain(k) for k in columns
+    ):
+        from orthosis._core import format_csv
+
+        rows = format_csv([np.asarray(v) for v in columns.values()])
+        return (",".join(columns).encode() + b"\n" + rows) if header else rows
+    import io
+
+    import polars as pl
+
+    buf = io.BytesIO()
+    pl.DataFrame(
+        {k: (v.astype(np.int8) if v.dtype == np.bool_ else v) for k, v in columns.items()}
+    ).write_csv(buf, include_header=header)
+    return buf.getvalue()
+
+
+def _plain(name: str) -> bool:
+    """A header name that polars writes unquoted."""
+    return bool(name) and not any(c in name for c in ',"\r\n') and name.strip() == name
 
 
 class AtomicOutput:
@@ -91,12 +136,7 @@ class BlockWriter:
         if self.sto:
             self._sto_blocks.append(columns)
             return
-        import polars as pl
-
-        df = pl.DataFrame(
-            {k: (v.astype(np.int8) if v.dtype == np.bool_ else v) for k, v in columns.items()}
-        )
-        df.write_csv(self.fh, include_header=self.header)
+        self.fh.write(format_block(columns, header=self.header))
         self.header = False
 
     def close(self) -> None:
