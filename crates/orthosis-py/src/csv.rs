@@ -52,7 +52,11 @@ fn format_rows(cols: &[Col<'_>], n: usize) -> Vec<u8> {
             match c {
                 Col::F64(a) => push_f64(&mut out, &mut buf, a.get(i).copied().unwrap_or(f64::NAN)),
                 Col::I8(a) => push_int(&mut out, a.get(i).copied().unwrap_or(0)),
-                Col::Bool(a) => out.push(if a.get(i).copied().unwrap_or(false) { b'1' } else { b'0' }),
+                Col::Bool(a) => out.push(if a.get(i).copied().unwrap_or(false) {
+                    b'1'
+                } else {
+                    b'0'
+                }),
             }
         }
         out.push(b'\n');
@@ -122,4 +126,60 @@ pub fn format_csv<'py>(
     }
     let rows = py.detach(|| format_rows(&cols, n));
     Ok(PyBytes::new(py, &rows))
+}
+
+/// Whether every line of a CSV file has `want` commas: the first newline-ended line (the header)
+/// is not checked, a line that is empty (but for a `\r`) is skipped, and a last line without a
+/// line end is checked whatever its length.
+///
+/// Parameters
+/// ----------
+/// path : str
+///     The file.
+/// want : int
+///     Commas per line (the header's fields less one).
+///
+/// Returns
+/// -------
+/// int or None
+///     The 1-based number of the first line that has another count, or None.
+#[pyfunction]
+pub fn csv_bad_field_count(
+    py: Python<'_>,
+    path: std::path::PathBuf,
+    want: u64,
+) -> PyResult<Option<u64>> {
+    use std::io::Read;
+    py.detach(|| -> std::io::Result<Option<u64>> {
+        let mut f = std::fs::File::open(&path)?;
+        let mut buf = vec![0u8; 1 << 22];
+        let mut line: u64 = 1;
+        let mut commas: u64 = 0;
+        let mut len: u64 = 0;
+        let mut last: u8 = 0;
+        loop {
+            let got = f.read(&mut buf)?;
+            if got == 0 {
+                break;
+            }
+            for &c in buf.get(..got).unwrap_or(&[]) {
+                if c == b'\n' {
+                    let stripped = len - u64::from(last == b'\r');
+                    if line > 1 && stripped > 0 && commas != want {
+                        return Ok(Some(line));
+                    }
+                    line += 1;
+                    commas = 0;
+                    len = 0;
+                    last = c;
+                } else {
+                    commas += u64::from(c == b',');
+                    len += 1;
+                    last = c;
+                }
+            }
+        }
+        Ok((len > 0 && commas != want).then_some(line))
+    })
+    .map_err(|e| pyo3::exceptions::PyOSError::new_err(format!("{}: {e}", path.display())))
 }

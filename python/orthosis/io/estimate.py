@@ -1,16 +1,25 @@
 """Estimate a recording file end to end, block by block: read, check, estimate, write, summarize.
 
 Memory does not grow with the recording's length: blocks of :data:`orthosis.io.sources.BLOCK_ROWS`
-rows are read (polars), estimated (the estimator continues across blocks) and written (polars)
-one at a time; the summary keeps running sums, the figure a decimated copy of at most
+rows are read (polars), estimated (the estimator continues across blocks) and written (the core's
+``format_csv``, polars' float format), at most :data:`PIPELINE_DEPTH` blocks in flight between the
+stages; the summary keeps running sums, the figure a decimated copy of at most
 :data:`FIGURE_POINTS` points. Only the metrics against a reference torque column keep that column
 and the three knee estimates whole (32 bytes a sample).
+
+The three stages run in threads, a pipeline: reading and checking block k+1 (polars parses without
+the GIL), estimating block k (the core steps without the GIL) and formatting and writing block
+k-1 (formatted without the GIL) overlap. The order of the blocks, the estimates and the errors are
+those of the sequential loop: a stage's error is raised in the caller when it reaches that block.
 """
 
 from __future__ import annotations
 
 import math
+import queue
+import threading
 import warnings
+from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -24,6 +33,111 @@ __all__ = ["FIGURE_POINTS", "EstimateResult", "check_cutoff", "estimate_file"]
 
 #: The most points the figure keeps per curve (decimated by a doubling stride).
 FIGURE_POINTS = 20_000
+#: Blocks waiting between two stages of the pipeline (bounds the memory in flight).
+PIPELINE_DEPTH = 2
+_DONE = object()
+
+
+class _Stage:
+    """A worker thread fed through a bounded queue; its error is re-raised in the caller."""
+
+    def __init__(self, name: str) -> None:
+        self.q: queue.Queue[Any] = queue.Queue(maxsize=PIPELINE_DEPTH)
+        self.stop = threading.Event()
+        self.error: BaseException | None = None
+        self.name = name
+
+    def put(self, item: Any) -> None:
+        """Hand an item over, waiting while the queue is full (unless the stage was stopped)."""
+        while not self.stop.is_set():
+            try:
+                self.q.put(item, timeout=0.1)
+                return
+            except queue.Full:
+                continue
+
+
+def _read_ahead(blocks: Iterable[Any]) -> Iterator[Any]:
+    """Iterate ``blocks`` in a thread, :data:`PIPELINE_DEPTH` items ahead of the caller."""
+    stage = _Stage("orthosis-read")
+
+    def work() -> None:
+        try:
+            for b in blocks:
+                if stage.stop.is_set():
+                    return
+                stage.put(b)
+        except BaseException as exc:  # handed to the caller
+            stage.error = exc
+        stage.put(_DONE)
+
+    t = threading.Thread(target=work, name=stage.name, daemon=True)
+    t.start()
+    try:
+        while True:
+            item = stage.q.get()
+            if item is _DONE:
+                break
+            yield item
+        t.join()
+        if stage.error is not None:
+            raise stage.error
+    finally:
+        stage.stop.set()
+
+
+class _WriteBehind:
+    """Format and write blocks in a thread, behind the caller (``write`` then ``close``)."""
+
+    def __init__(self, write: Callable[[Any], None], close: Callable[[], None]) -> None:
+        self._stage = _Stage("orthosis-write")
+        self._write, self._close = write, close
+        self._thread = threading.Thread(target=self._work, name=self._stage.name, daemon=True)
+        self._thread.start()
+
+    def _work(self) -> None:
+        stage = self._stage
+        try:
+            while True:
+                item = stage.q.get()
+                if item is _DONE:
+                    self._close()
+                    return
+                self._write(item)
+        except BaseException as exc:  # handed to the caller
+            stage.error = exc
+            stage.stop.set()
+
+    def _raise(self) -> None:
+        if self._stage.error is not None:
+            raise self._stage.error
+
+    def write(self, cols: Any) -> None:
+        """Queue one block (raises the writer's error, if it had one)."""
+        self._raise()
+        self._stage.put(cols)
+        self._raise()
+
+    def close(self) -> None:
+        """Write what is queued, finish the file and wait (raises the writer's error)."""
+        self._raise()
+        self._stage.put(_DONE)
+        self._thread.join()
+        self._raise()
+
+    def abandon(self) -> None:
+        """Stop the thread without finishing the file (an error upstream)."""
+        self._stage.stop.set()
+        while True:
+            try:
+                self._stage.q.get_nowait()
+            except queue.Empty:
+                break
+        if self._thread.is_alive():
+            self._stage.q.put(_DONE)
+        self._thread.join()
+
+
 REFERENCE_COLUMN = "reference_knee_nm"
 
 
@@ -144,46 +258,55 @@ def estimate_file(
     n_total = 0
 
     def run(writer: BlockWriter | None) -> None:
-        nonlocal n_total
         first = True
-        for block in stream:
-            e = est.run(block.samples, block.valid, t0_us=stream.t0_us if first else None)
-            first = False
-            cols = estimate_columns(e)
-            cols["sample_lost"] = block.lost
-            if writer is not None:
-                writer.write(cols)
-            n = block.samples.shape[0]
-            n_total += n
-            valid_counts[:] += e["valid"].sum(axis=0)
-            for key in names:
-                knee = e[key][:, 1]
-                ok = e["valid"][:, names.index(key)]
-                if ok.any():
-                    peak[key] = max(peak[key], float(np.max(np.abs(knee[ok]))))
-            t_s = e["time_us"] / 1e6
-            fig.add(
-                {
-                    "time_s": t_s,
-                    "id": e["id"][:, 1],
-                    "grf": e["grf"][:, 1],
-                    "obs": e["obs"][:, 1],
-                    "lost": block.lost,
-                }
-            )
-            if block.lost.any() and len(gap_spans) < 1000:
-                edges = np.flatnonzero(
-                    np.diff(np.concatenate(([0], block.lost.view(np.int8), [0])))
+        behind = None if writer is None else _WriteBehind(writer.write, writer.close)
+        try:
+            for block in _read_ahead(stream):
+                e = est.run(
+                    block.samples, block.valid, t0_us=stream.t0_us if first else None, full=False
                 )
-                for a, b in zip(edges[::2], edges[1::2], strict=True):
-                    gap_spans.append((float(t_s[a]), float(t_s[b - 1])))
-            if REFERENCE_COLUMN in block.extra:
-                refs.append(block.extra[REFERENCE_COLUMN])
-                times.append(e["time_us"])
-                for key in names:
-                    knees[key].append(e[key][:, 1])
-        if writer is not None:
-            writer.close()
+                first = False
+                if behind is not None:
+                    cols = estimate_columns(e)
+                    cols["sample_lost"] = block.lost
+                    behind.write(cols)
+                summarize(block, e)
+            if behind is not None:
+                behind.close()
+                behind = None
+        finally:
+            if behind is not None:
+                behind.abandon()
+
+    def summarize(block: Any, e: dict[str, NDArray[Any]]) -> None:
+        nonlocal n_total
+        n = block.samples.shape[0]
+        n_total += n
+        valid_counts[:] += e["valid"].sum(axis=0)
+        for key in names:
+            knee = e[key][:, 1]
+            ok = e["valid"][:, names.index(key)]
+            if ok.any():
+                peak[key] = max(peak[key], float(np.max(np.abs(knee[ok]))))
+        t_s = e["time_us"] / 1e6
+        fig.add(
+            {
+                "time_s": t_s,
+                "id": e["id"][:, 1],
+                "grf": e["grf"][:, 1],
+                "obs": e["obs"][:, 1],
+                "lost": block.lost,
+            }
+        )
+        if block.lost.any() and len(gap_spans) < 1000:
+            edges = np.flatnonzero(np.diff(np.concatenate(([0], block.lost.view(np.int8), [0]))))
+            for a, b in zip(edges[::2], edges[1::2], strict=True):
+                gap_spans.append((float(t_s[a]), float(t_s[b - 1])))
+        if REFERENCE_COLUMN in block.extra:
+            refs.append(block.extra[REFERENCE_COLUMN])
+            times.append(e["time_us"])
+            for key in names:
+                knees[key].append(e[key][:, 1])
 
     if out is None:
         run(None)

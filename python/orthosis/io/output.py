@@ -60,7 +60,7 @@ def format_block(columns: dict[str, NDArray[Any]], *, header: bool) -> bytes:
 
 
 def _plain(name: str) -> bool:
-    """A header name that polars writes unquoted."""
+    """Tell whether polars writes this header name unquoted."""
     return bool(name) and not any(c in name for c in ',"\r\n') and name.strip() == name
 
 

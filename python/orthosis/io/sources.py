@@ -1,7 +1,9 @@
 """File readers: each yields :class:`Block` s of named float64 columns, in file order.
 
 CSV is read in blocks with polars (chosen by measurement: ``make bench`` compares it with a plain
-read; pyarrow's streaming reader parsed this project's files 3-4 times slower on this machine);
+read; pyarrow's streaming reader parsed this project's files 3-4 times slower on this machine):
+:data:`CHUNK_BYTES` of whole lines at a time, parsed by ``polars.read_csv`` and cut into blocks of
+exactly ``block_rows`` rows;
 OpenSim ``.mot``/``.sto`` and C3D files are read whole (they are small: a C3D file holds minutes,
 not hours). A header's names are stripped of spaces and of a UTF-8 byte-order mark.
 """
@@ -24,6 +26,9 @@ __all__ = ["BLOCK_ROWS", "Block", "Source", "csv_source", "open_source"]
 
 #: Rows per block of the streaming readers.
 BLOCK_ROWS = 1 << 17
+#: Bytes of whole lines the CSV reader parses at once (polars, on all cores), then cut into blocks:
+#: memory stays bounded (polars' own streaming reader buffered most of a large file ahead).
+CHUNK_BYTES = 1 << 24
 
 
 @dataclass(frozen=True)
@@ -109,38 +114,12 @@ def _check_tail(path: Path) -> None:
 def _check_field_counts(path: Path, names: list[str]) -> None:
     """Every non-blank line has as many fields as the header (polars pads a short row with nulls).
 
-    A vectorized count of the separators per line, 16 MB at a time; a mismatch is then located
+    The core counts the separators per line (one pass, without the GIL); a mismatch is then located
     exactly by the csv module.
     """
-    want = len(names) - 1
-    carry = 0  # commas since the last newline of the previous block
-    line_len = 0
-    with Path(path).open("rb") as fh:
-        first = True
-        while block := fh.read(1 << 24):
-            buf = np.frombuffer(block, dtype=np.uint8)
-            newline = np.flatnonzero(buf == 10)
-            comma_at = np.flatnonzero(buf == 44)
-            if newline.size:
-                # Commas before each newline, then per line.
-                upto = np.searchsorted(comma_at, newline)
-                per_line = np.diff(np.concatenate(([0], upto)))
-                per_line[0] += carry
-                lengths = np.diff(np.concatenate(([-1], newline)))
-                lengths[0] += line_len
-                stripped = lengths - 1 - (buf[np.maximum(newline - 1, 0)] == 13)
-                bad = (per_line != want) & (stripped > 0)
-                if first:
-                    bad[0] = False  # the header
-                if bad.any():
-                    raise _locate_bad_cell(path, names)
-                carry = int(comma_at.size - upto[-1])
-                line_len = int(buf.size - 1 - newline[-1])
-            else:
-                carry += int(comma_at.size)
-                line_len += buf.size
-            first = False
-    if line_len > 0 and carry != want:
+    from orthosis._core import csv_bad_field_count
+
+    if csv_bad_field_count(path, len(names) - 1) is not None:
         raise _locate_bad_cell(path, names)
 
 
@@ -188,24 +167,54 @@ def csv_source(path: Path, *, block_rows: int = BLOCK_ROWS) -> Source:
     _check_tail(path)
     _check_field_counts(path, names)
 
+    schema = {n: pl.Float64 for n in names}
+
+    def parse(data: bytes) -> dict[str, NDArray[np.float64]]:
+        df = pl.read_csv(data, has_header=False, schema=schema, encoding="utf8-lossy")
+        return {n: df.get_column(n).to_numpy().astype(np.float64, copy=False) for n in names}
+
+    def chunks() -> Iterator[dict[str, NDArray[np.float64]]]:
+        """Yield the rows after the header, parsed CHUNK_BYTES of whole lines at a time."""
+        with path.open("rb") as fh:
+            fh.readline()  # the header (read by _header)
+            carry = b""
+            while True:
+                chunk = fh.read(CHUNK_BYTES)
+                data = carry + chunk
+                if chunk:
+                    cut = data.rfind(b"\n") + 1
+                    # A cut inside a quoted field would split one row in two: read on.
+                    while cut > 0 and data.count(b'"', 0, cut) % 2:
+                        cut = data.rfind(b"\n", 0, cut - 1) + 1
+                    if cut == 0:
+                        carry = data
+                        continue
+                    data, carry = data[:cut], data[cut:]
+                if data.strip():
+                    cols = parse(data)
+                    if len(cols[names[0]]):
+                        yield cols
+                if not chunk:
+                    return
+
     def blocks() -> Iterator[Block]:
         line = 2
+        rest: dict[str, NDArray[np.float64]] | None = None
         try:
-            frames = pl.scan_csv(
-                path,
-                has_header=True,
-                new_columns=names,
-                schema_overrides={n: pl.Float64 for n in names},
-                encoding="utf8-lossy",
-            ).collect_batches(chunk_size=block_rows)
-            for df in frames:
-                if df.height == 0:
-                    continue
-                cols = {
-                    n: df.get_column(n).to_numpy().astype(np.float64, copy=False) for n in names
-                }
-                yield Block(cols, line)
-                line += df.height
+            for cols in chunks():
+                if rest is not None:
+                    cols = {n: np.concatenate((rest[n], cols[n])) for n in names}
+                    rest = None
+                rows = len(cols[names[0]])
+                start = 0
+                while rows - start >= block_rows:
+                    yield Block({n: v[start : start + block_rows] for n, v in cols.items()}, line)
+                    line += block_rows
+                    start += block_rows
+                if start < rows:
+                    rest = {n: v[start:] for n, v in cols.items()}
+            if rest is not None:
+                yield Block(rest, line)
         except pl.exceptions.PolarsError:
             raise _locate_bad_cell(path, names) from None
 
