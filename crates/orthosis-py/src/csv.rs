@@ -41,17 +41,16 @@ fn push_int(out: &mut Vec<u8>, v: i8) {
     out.extend(digits[..len].iter().rev());
 }
 
-fn format_rows(cols: &[Col<'_>], n: usize) -> Vec<u8> {
-    let mut out = Vec::with_capacity(n * (cols.len() * 20 + 1));
+fn format_rows(cols: &[Col<'_>], rows: std::ops::Range<usize>, out: &mut Vec<u8>) {
     let mut buf = zmij::Buffer::new();
-    for i in 0..n {
+    for i in rows {
         for (j, c) in cols.iter().enumerate() {
             if j > 0 {
                 out.push(b',');
             }
             match c {
-                Col::F64(a) => push_f64(&mut out, &mut buf, a.get(i).copied().unwrap_or(f64::NAN)),
-                Col::I8(a) => push_int(&mut out, a.get(i).copied().unwrap_or(0)),
+                Col::F64(a) => push_f64(out, &mut buf, a.get(i).copied().unwrap_or(f64::NAN)),
+                Col::I8(a) => push_int(out, a.get(i).copied().unwrap_or(0)),
                 Col::Bool(a) => out.push(if a.get(i).copied().unwrap_or(false) {
                     b'1'
                 } else {
@@ -61,7 +60,68 @@ fn format_rows(cols: &[Col<'_>], n: usize) -> Vec<u8> {
         }
         out.push(b'\n');
     }
-    out
+}
+
+/// The columns' numpy arrays, borrowed read-only, and their common length.
+struct Columns<'py> {
+    f64s: Vec<PyReadonlyArray1<'py, f64>>,
+    i8s: Vec<PyReadonlyArray1<'py, i8>>,
+    bools: Vec<PyReadonlyArray1<'py, bool>>,
+    kinds: Vec<(u8, usize)>,
+    n: usize,
+}
+
+impl<'py> Columns<'py> {
+    fn new(columns: &[Bound<'py, PyAny>]) -> PyResult<Self> {
+        let mut c = Columns {
+            f64s: Vec::new(),
+            i8s: Vec::new(),
+            bools: Vec::new(),
+            kinds: Vec::with_capacity(columns.len()),
+            n: 0,
+        };
+        for (j, col) in columns.iter().enumerate() {
+            let len = if let Ok(a) = col.extract::<PyReadonlyArray1<'py, f64>>() {
+                c.kinds.push((0, c.f64s.len()));
+                let len = a.len();
+                c.f64s.push(a);
+                len
+            } else if let Ok(a) = col.extract::<PyReadonlyArray1<'py, i8>>() {
+                c.kinds.push((1, c.i8s.len()));
+                let len = a.len();
+                c.i8s.push(a);
+                len
+            } else if let Ok(a) = col.extract::<PyReadonlyArray1<'py, bool>>() {
+                c.kinds.push((2, c.bools.len()));
+                let len = a.len();
+                c.bools.push(a);
+                len
+            } else {
+                return Err(ShapeError::new_err(format!(
+                    "column {j}: expected a 1-D float64, int8 or bool array"
+                )));
+            };
+            if j > 0 && len != c.n {
+                return Err(ShapeError::new_err(format!(
+                    "column {j} has {len} rows, the first has {}",
+                    c.n
+                )));
+            }
+            c.n = len;
+        }
+        Ok(c)
+    }
+
+    fn views(&self) -> Vec<Col<'_>> {
+        self.kinds
+            .iter()
+            .map(|&(kind, k)| match kind {
+                0 => Col::F64(self.f64s[k].as_array()),
+                1 => Col::I8(self.i8s[k].as_array()),
+                _ => Col::Bool(self.bools[k].as_array()),
+            })
+            .collect()
+    }
 }
 
 /// CSV rows (no header) of equal-length 1-D columns: float64 as polars' ``write_csv`` writes
@@ -81,51 +141,64 @@ pub fn format_csv<'py>(
     py: Python<'py>,
     columns: Vec<Bound<'py, PyAny>>,
 ) -> PyResult<Bound<'py, PyBytes>> {
-    let mut f64s: Vec<PyReadonlyArray1<'py, f64>> = Vec::new();
-    let mut i8s: Vec<PyReadonlyArray1<'py, i8>> = Vec::new();
-    let mut bools: Vec<PyReadonlyArray1<'py, bool>> = Vec::new();
-    let mut kinds: Vec<(u8, usize)> = Vec::with_capacity(columns.len());
-    let mut n: Option<usize> = None;
-    for (j, c) in columns.iter().enumerate() {
-        let len = if let Ok(a) = c.extract::<PyReadonlyArray1<'py, f64>>() {
-            kinds.push((0, f64s.len()));
-            let len = a.len();
-            f64s.push(a);
-            len
-        } else if let Ok(a) = c.extract::<PyReadonlyArray1<'py, i8>>() {
-            kinds.push((1, i8s.len()));
-            let len = a.len();
-            i8s.push(a);
-            len
-        } else if let Ok(a) = c.extract::<PyReadonlyArray1<'py, bool>>() {
-            kinds.push((2, bools.len()));
-            let len = a.len();
-            bools.push(a);
-            len
-        } else {
-            return Err(ShapeError::new_err(format!(
-                "column {j}: expected a 1-D float64, int8 or bool array"
-            )));
-        };
-        if n.is_some_and(|m| m != len) {
-            return Err(ShapeError::new_err(format!(
-                "column {j} has {len} rows, the first has {}",
-                n.unwrap_or(0)
-            )));
-        }
-        n = Some(len);
-    }
-    let n = n.unwrap_or(0);
-    let mut cols: Vec<Col<'_>> = Vec::with_capacity(kinds.len());
-    for &(kind, k) in &kinds {
-        cols.push(match kind {
-            0 => Col::F64(f64s[k].as_array()),
-            1 => Col::I8(i8s[k].as_array()),
-            _ => Col::Bool(bools[k].as_array()),
-        });
-    }
-    let rows = py.detach(|| format_rows(&cols, n));
+    let c = Columns::new(&columns)?;
+    let cols = c.views();
+    let n = c.n;
+    let rows = py.detach(|| {
+        let mut out = Vec::with_capacity(n * (cols.len() * 20 + 1));
+        format_rows(&cols, 0..n, &mut out);
+        out
+    });
     Ok(PyBytes::new(py, &rows))
+}
+
+/// Rows formatted per piece written by [`write_csv`] (about 1 MB: the piece is still in the cache
+/// when the kernel copies it).
+const WRITE_ROWS: usize = 4096;
+
+/// Write the CSV rows of :func:`format_csv` straight to an open file descriptor, piece by piece,
+/// with the GIL released (no bytes object of the whole block).
+///
+/// Parameters
+/// ----------
+/// fd : int
+///     A file descriptor open for writing (flush any Python buffer in front of it first).
+/// columns : list of ndarray
+///     As for :func:`format_csv`.
+///
+/// Returns
+/// -------
+/// int
+///     Bytes written.
+#[pyfunction]
+pub fn write_csv<'py>(
+    py: Python<'py>,
+    fd: i32,
+    columns: Vec<Bound<'py, PyAny>>,
+) -> PyResult<usize> {
+    use std::io::Write;
+    use std::os::fd::FromRawFd;
+    let c = Columns::new(&columns)?;
+    let cols = c.views();
+    let n = c.n;
+    py.detach(|| -> std::io::Result<usize> {
+        // SAFETY: the caller owns `fd` and keeps it open for this call; ManuallyDrop never
+        // closes it.
+        let mut file = std::mem::ManuallyDrop::new(unsafe { std::fs::File::from_raw_fd(fd) });
+        let mut out = Vec::with_capacity(WRITE_ROWS * (cols.len() * 24 + 1));
+        let mut written = 0;
+        let mut start = 0;
+        while start < n {
+            let end = n.min(start + WRITE_ROWS);
+            out.clear();
+            format_rows(&cols, start..end, &mut out);
+            file.write_all(&out)?;
+            written += out.len();
+            start = end;
+        }
+        Ok(written)
+    })
+    .map_err(|e| pyo3::exceptions::PyOSError::new_err(e.to_string()))
 }
 
 /// Whether every line of a CSV file has `want` commas: the first newline-ended line (the header)

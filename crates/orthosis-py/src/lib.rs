@@ -20,6 +20,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     error::check(m.py())?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     m.add_function(wrap_pyfunction!(csv::format_csv, m)?)?;
+    m.add_function(wrap_pyfunction!(csv::write_csv, m)?)?;
     m.add_function(wrap_pyfunction!(csv::csv_bad_field_count, m)?)?;
     m.add_class::<params::PyBodyParams>()?;
     m.add_class::<params::PyFootParams>()?;

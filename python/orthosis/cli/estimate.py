@@ -266,8 +266,9 @@ def run(args: argparse.Namespace) -> int:
             end_s=args.end,
         )
     else:
-        from orthosis.io.estimate import estimate_file
+        from orthosis.io.estimate import estimate_file, reuse_freed_memory
 
+        reuse_freed_memory()
         leg_weight = (body.m1 + body.m2 + body.m3 + foot.mass) * body.g
         options = StreamOptions(
             sample_rate_hz=args.sample_rate_hz,

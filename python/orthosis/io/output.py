@@ -41,9 +41,7 @@ def format_block(columns: dict[str, NDArray[Any]], *, header: bool) -> bytes:
     bytes
         The block's lines.
     """
-    if all(np.asarray(v).dtype in _NATIVE for v in columns.values()) and all(
-        _plain(k) for k in columns
-    ):
+    if _native(columns):
         from orthosis._core import format_csv
 
         rows = format_csv([np.asarray(v) for v in columns.values()])
@@ -57,6 +55,13 @@ def format_block(columns: dict[str, NDArray[Any]], *, header: bool) -> bytes:
         {k: (v.astype(np.int8) if v.dtype == np.bool_ else v) for k, v in columns.items()}
     ).write_csv(buf, include_header=header)
     return buf.getvalue()
+
+
+def _native(columns: dict[str, NDArray[Any]]) -> bool:
+    """Tell whether the core formats these columns (dtypes and header names) as polars would."""
+    return all(np.asarray(v).dtype in _NATIVE for v in columns.values()) and all(
+        _plain(k) for k in columns
+    )
 
 
 def _plain(name: str) -> bool:
@@ -136,8 +141,26 @@ class BlockWriter:
         if self.sto:
             self._sto_blocks.append(columns)
             return
-        self.fh.write(format_block(columns, header=self.header))
+        fd = self._fd()
+        if fd is not None and _native(columns):
+            from orthosis._core import write_csv
+
+            if self.header:
+                self.fh.write(",".join(columns).encode() + b"\n")
+            self.fh.flush()
+            write_csv(fd, [np.asarray(v) for v in columns.values()])
+        else:
+            self.fh.write(format_block(columns, header=self.header))
         self.header = False
+
+    def _fd(self) -> int | None:
+        """Return the file descriptor under ``fh`` (the core writes to it directly), or None."""
+        if not hasattr(self, "_fileno"):
+            try:
+                self._fileno: int | None = self.fh.fileno()
+            except (AttributeError, OSError, ValueError):
+                self._fileno = None
+        return self._fileno
 
     def close(self) -> None:
         """Finish the file (the ``.sto`` header and rows)."""

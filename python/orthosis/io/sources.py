@@ -177,25 +177,26 @@ def csv_source(path: Path, *, block_rows: int = BLOCK_ROWS) -> Source:
         """Yield the rows after the header, parsed CHUNK_BYTES of whole lines at a time."""
         with path.open("rb") as fh:
             fh.readline()  # the header (read by _header)
-            carry = b""
-            while True:
-                chunk = fh.read(CHUNK_BYTES)
-                data = carry + chunk
-                if chunk:
+            while data := fh.read(CHUNK_BYTES):
+                while True:
                     cut = data.rfind(b"\n") + 1
-                    # A cut inside a quoted field would split one row in two: read on.
-                    while cut > 0 and data.count(b'"', 0, cut) % 2:
+                    # A cut inside a quoted field would split one row in two: cut earlier.
+                    while cut > 0 and data.find(b'"', 0, cut) >= 0 and data.count(b'"', 0, cut) % 2:
                         cut = data.rfind(b"\n", 0, cut - 1) + 1
-                    if cut == 0:
-                        carry = data
-                        continue
-                    data, carry = data[:cut], data[cut:]
-                if data.strip():
+                    if cut > 0:
+                        break
+                    more = fh.read(CHUNK_BYTES)
+                    if not more:
+                        cut = len(data)  # the last line, without a line end
+                        break
+                    data += more
+                if cut < len(data):
+                    fh.seek(cut - len(data), io.SEEK_CUR)  # the next chunk starts at a line
+                    data = data[:cut]
+                if not data.isspace():
                     cols = parse(data)
                     if len(cols[names[0]]):
                         yield cols
-                if not chunk:
-                    return
 
     def blocks() -> Iterator[Block]:
         line = 2
