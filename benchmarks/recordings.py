@@ -1,16 +1,20 @@
 """``orthosis estimate`` end to end: rows per second and peak memory against a plain polars read.
 
 For 600,000 and 3,600,000 rows (the noise scenario's 1 kHz sensors repeated, the input format of
-``orthosis estimate``), each measurement runs in a fresh process and reports its wall time and
-peak resident memory (``ru_maxrss``): ``estimate`` (read, check, estimate, write a CSV) and a plain
-``polars.read_csv`` of the same file. Writes ``bench-recordings.json`` and the section between the
-markers in BENCHMARKS.md (``make bench``).
+``orthosis estimate``), each measurement runs in a fresh process and reports its wall time (from
+before ``import orthosis.cli``, so the imports count; and of the run alone), its CPU time and its
+peak resident memory (``VmHWM``: ``ru_maxrss`` would also count the RSS of this forking parent):
+``estimate`` (read, check, estimate, write a CSV) and a plain ``polars.read_csv`` of the same file.
+Each is repeated (``--repeat``): the median and the spread are reported, the machine being shared.
+Writes ``bench-recordings.json`` and the section between the markers in BENCHMARKS.md
+(``make bench``).
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import statistics
 import subprocess
 import sys
 import tempfile
@@ -21,19 +25,26 @@ BEGIN = "<!-- recordings: begin (benchmarks/recordings.py) -->"
 END = "<!-- recordings: end -->"
 
 _CHILD = r"""
-import resource, sys, time
+import os, resource, sys, time
 from pathlib import Path
 kind, path, out = sys.argv[1:4]
 t0 = time.perf_counter()
 if kind == "estimate":
     from orthosis.cli import main
-    assert main(["estimate", path, "--out", out]) == 0
+    t1 = time.perf_counter()
+    with open(os.devnull, "w") as null:
+        sys.stdout = null
+        assert main(["estimate", path, "--out", out]) == 0
+        sys.stdout = sys.__stdout__
 else:
     import polars as pl
+    t1 = time.perf_counter()
     df = pl.read_csv(path)
     assert df.height > 0
-wall = time.perf_counter() - t0
-print(wall, resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024)
+t2 = time.perf_counter()
+r = resource.getrusage(resource.RUSAGE_SELF)
+hwm = next(ln for ln in open("/proc/self/status") if ln.startswith("VmHWM:"))
+print(t2 - t0, t2 - t1, r.ru_utime + r.ru_stime, int(hwm.split()[1]) * 1024)
 """
 
 
@@ -57,8 +68,8 @@ def make_file(path: Path, rows: int) -> None:
             w.write(sensor_columns(t, s[:m], v[:m]))
 
 
-def measure(kind: str, path: Path, out: Path) -> tuple[float, int]:
-    """Wall time (s) and peak memory (bytes) of one measurement in a fresh process."""
+def measure(kind: str, path: Path, out: Path) -> tuple[float, float, float, int]:
+    """Wall time with and without the imports, CPU s, peak memory (bytes): one fresh process."""
     proc = subprocess.run(
         [sys.executable, "-c", _CHILD, kind, str(path), str(out)],
         capture_output=True,
@@ -66,14 +77,15 @@ def measure(kind: str, path: Path, out: Path) -> tuple[float, int]:
         check=True,
         timeout=1200,
     )
-    wall, rss = proc.stdout.split()[-2:]
-    return float(wall), int(rss)
+    wall, run, cpu, rss = proc.stdout.split()[-4:]
+    return float(wall), float(run), float(cpu), int(rss)
 
 
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--rows", type=int, nargs="+", default=[600_000, 3_600_000])
     p.add_argument("--out", type=Path, default=ROOT)
+    p.add_argument("--repeat", type=int, default=3, help="measurements of each (median, spread)")
     args = p.parse_args(argv)
     results = []
     with tempfile.TemporaryDirectory() as tmp:
@@ -83,8 +95,17 @@ def main(argv: list[str] | None = None) -> int:
             size = path.stat().st_size
             entry: dict[str, object] = {"rows": rows, "file_mb": size / 1e6}
             for kind in ("estimate", "polars_read"):
-                wall, rss = measure(kind, path, Path(tmp) / "est.csv")
-                entry[kind] = {"s": wall, "rows_per_s": rows / wall, "peak_mb": rss / 1e6}
+                runs = [measure(kind, path, Path(tmp) / "est.csv") for _ in range(args.repeat)]
+                walls = sorted(r[0] for r in runs)
+                entry[kind] = {
+                    "s": statistics.median(walls),
+                    "rows_per_s": rows / statistics.median(walls),
+                    "rows_per_s_min": rows / walls[-1],
+                    "rows_per_s_max": rows / walls[0],
+                    "rows_per_s_without_imports": rows / statistics.median(r[1] for r in runs),
+                    "cpu_s": statistics.median(r[2] for r in runs),
+                    "peak_mb": max(r[3] for r in runs) / 1e6,
+                }
             results.append(entry)
             print(json.dumps(entry))
     (args.out / "bench-recordings.json").write_text(json.dumps(results, indent=2) + "\n")
@@ -92,19 +113,26 @@ def main(argv: list[str] | None = None) -> int:
         BEGIN,
         "",
         "`orthosis estimate` end to end (read, check, estimate, write CSV), each in a fresh",
-        "process, against a plain `polars.read_csv` of the same file (peak: ru_maxrss):",
+        "process, against a plain `polars.read_csv` of the same file: rows/s from before",
+        "the imports (median of the runs, min-max), without the imports, CPU seconds",
+        "(user + sys, on 2 cores), peak resident memory (VmHWM):",
         "",
-        "| rows | file MB | estimate rows/s | estimate peak MB | polars read rows/s "
-        "| read peak MB |",
-        "|---:|---:|---:|---:|---:|---:|",
+        "| rows | file MB | estimate rows/s (min-max) | without imports | CPU s | peak MB "
+        "| polars read rows/s (min-max) | without imports | CPU s | read peak MB |",
+        "|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
     ]
     for e in results:
-        est, rd = e["estimate"], e["polars_read"]
-        assert isinstance(est, dict) and isinstance(rd, dict)
-        lines.append(
-            f"| {e['rows']:,} | {e['file_mb']:.0f} | {est['rows_per_s']:,.0f} | "
-            f"{est['peak_mb']:.0f} | {rd['rows_per_s']:,.0f} | {rd['peak_mb']:.0f} |"
-        )
+        cells = [f"{e['rows']:,}", f"{e['file_mb']:.0f}"]
+        for kind in ("estimate", "polars_read"):
+            m = e[kind]
+            assert isinstance(m, dict)
+            cells += [
+                f"{m['rows_per_s']:,.0f} ({m['rows_per_s_min']:,.0f}-{m['rows_per_s_max']:,.0f})",
+                f"{m['rows_per_s_without_imports']:,.0f}",
+                f"{m['cpu_s']:.2f}",
+                f"{m['peak_mb']:.0f}",
+            ]
+        lines.append("| " + " | ".join(cells) + " |")
     lines += ["", END]
     md = args.out / "BENCHMARKS.md"
     text = md.read_text() if md.exists() else ""
