@@ -23,6 +23,7 @@ from pathlib import Path
 from typing import Any, TextIO
 
 from hil.faults import FAULT_HELP as _FAULT_HELP
+from orthosis.cli import app
 from orthosis.cli.app import EXIT_USAGE, Command, CommandLine
 from orthosis.errors import OrthosisError
 
@@ -51,18 +52,11 @@ def _configure_run(p: argparse.ArgumentParser) -> None:
         action="store_true",
         help="the motor torque reaches the knee (default: open loop, drive on the bench)",
     )
-    p.add_argument(
-        "--assist",
-        type=float,
-        default=0.5,
-        metavar="A",
-        help="assist ratio a = motor / wearer (default 0.5); command = a / (1 + a) * T^",
-    )
-    p.add_argument(
-        "--source",
-        default="OBS",
-        choices=("ID", "GRF", "OBS"),
-        help="estimate the command follows (default OBS)",
+    app.add_assist(
+        p,
+        assist_help="assist ratio a = motor / wearer (default 0.5); command = a / (1 + a) * T^",
+        hard_limit_help="hard torque limit of the node and saturation of the drive, N m "
+        "(default 120)",
     )
     p.add_argument(
         "--assist-sweep",
@@ -70,16 +64,7 @@ def _configure_run(p: argparse.ArgumentParser) -> None:
         help="closed-loop lockstep runs over a range of ratios: where the loop stops being "
         "stable (command RMS above 50 Hz >= 1 %% of its RMS)",
     )
-    p.add_argument(
-        "--hard-limit",
-        type=float,
-        default=None,
-        metavar="NM",
-        help="hard torque limit of the node and saturation of the drive, N m (default 120)",
-    )
-    p.add_argument(
-        "--duration", type=float, default=None, metavar="S", help="duration, s (default 3)"
-    )
+    app.add_number(p, "--duration", metavar="S", help="duration, s (default 3)")
     p.add_argument(
         "--neural-delay",
         type=float,
@@ -87,53 +72,35 @@ def _configure_run(p: argparse.ArgumentParser) -> None:
         metavar="MS",
         help="the wearer's neural delay in the closed loop, ms (0 or >= 1)",
     )
-    p.add_argument(
+    app.add_path(
+        p,
         "--log",
-        type=Path,
-        default=None,
         metavar="FILE",
         help="log every frame the node received and sent (.blf, .asc or .log) with FILE.json",
     )
-    p.add_argument("--json", action="store_true", help="print the JSON summary instead of tables")
-    p.add_argument(
+    app.add_json(p, "print the JSON summary instead of tables")
+    app.add_path(
+        p,
         "--out",
-        type=Path,
-        default=None,
         metavar="DIR",
         help="write the figure (hil-SCENARIO.png/.svg) and hil-SCENARIO.json here",
     )
     p.add_argument(
         "--fault", action="append", default=[], metavar="SPEC", help="inject a fault (below)"
     )
-    p.add_argument(
-        "--set",
-        dest="overrides",
-        action="append",
-        default=[],
-        metavar="KEY=VALUE",
-        help="override a scenario value (as in `orthosis simulate`)",
-    )
+    app.add_overrides(p, "override a scenario value (as in `orthosis simulate`)")
     p.add_argument("--seed", type=int, default=None, help="seed of the noise and the faults")
-    p.add_argument(
-        "--subject",
-        type=Path,
-        default=None,
-        metavar="SUBJECT.toml",
-        help="the estimators' model from a subject file (`orthosis calibrate`), checked as the "
+    app.add_subject(
+        p,
+        "the estimators' model from a subject file (`orthosis calibrate`), checked as the "
         "node checks it",
     )
-    p.add_argument(
-        "--close-guard-us",
-        type=int,
-        default=None,
-        metavar="US",
-        help="an incomplete cycle closes this long before its deadline (default 300)",
-    )
+    app.add_close_guard(p)
 
 
 def _configure_replay(r: argparse.ArgumentParser) -> None:
     r.add_argument("log", type=Path, metavar="FILE", help="the log (.blf, .asc or .log)")
-    r.add_argument("--json", action="store_true", help="print the result as JSON")
+    app.add_json(r)
 
 
 def _config(args: argparse.Namespace, **changes: Any) -> Any:

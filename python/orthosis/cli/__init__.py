@@ -51,66 +51,24 @@ COMMANDS: list[Command] = CLI.commands
 
 
 def register(command: Command) -> Command:
-    """Add (or replace, by name) a subcommand.
-
-    Parameters
-    ----------
-    command : Command
-        The subcommand.
-
-    Returns
-    -------
-    Command
-        The same command.
-    """
+    """Add (or replace, by name) a subcommand (:meth:`CommandLine.register`); returns it."""
     return CLI.register(command)
 
 
 def register_module(name: str, help: str, description: str, module: str) -> Command:
-    """Register a subcommand implemented by another module.
+    """Register a subcommand implemented by another module (:func:`.app.module_command`).
 
-    Parameters
-    ----------
-    name : str
-        The subcommand's name.
-    help : str
-        One line for ``orthosis --help``.
-    description : str
-        Text for ``orthosis NAME --help``.
-    module : str
-        Dotted module name; it must define ``add_arguments(parser) -> None`` and
-        ``run(args) -> int``. It is imported when the parser is built (not at registration).
-
-    Returns
-    -------
-    Command
-        The registered command.
+    The module must define ``add_arguments(parser) -> None`` and ``run(args) -> int``; it is
+    imported when the parser is built (not at registration). Returns the registered command.
     """
     return CLI.register(module_command(name, help, description, module))
 
 
 def build_parser() -> argparse.ArgumentParser:
-    """Build the argument parser, one sub-parser per command of :data:`COMMANDS`.
-
-    Returns
-    -------
-    argparse.ArgumentParser
-        The ``orthosis`` parser.
-    """
+    """Build the ``orthosis`` parser (:meth:`CommandLine.build_parser` over :data:`COMMANDS`)."""
     return CLI.build_parser()
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Run the command line.
-
-    Parameters
-    ----------
-    argv : sequence of str, optional
-        Arguments without the program name (default: ``sys.argv[1:]``).
-
-    Returns
-    -------
-    int
-        Exit status: 0 on success, 2 on an error in the user's input.
-    """
+    """Run the ``orthosis`` command line (:meth:`CommandLine.main`); returns the exit status."""
     return CLI.main(argv)

@@ -6,7 +6,8 @@ one argparse sub-parser per entry, adds the global options, sets up logging and 
 the user's input into a one-line message and exit status :data:`EXIT_USAGE`.
 
 Nothing here knows a particular command: the commands import this module, never the other way
-round, so there is no import cycle.
+round, so there is no import cycle. The options several commands share (``--set``, ``--subject``,
+``--json``, the assist law's, ...) are added by the ``add_*`` functions at the end.
 """
 
 from __future__ import annotations
@@ -17,6 +18,7 @@ import logging
 import sys
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from pathlib import Path
 
 from orthosis.errors import OrthosisError
 
@@ -61,22 +63,9 @@ class Command:
 def module_command(name: str, help: str, description: str, module: str) -> Command:
     """Make a subcommand implemented by another module, imported when the parser is built.
 
-    Parameters
-    ----------
-    name : str
-        The subcommand's name.
-    help : str
-        One line for ``PROG --help``.
-    description : str
-        Text for ``PROG NAME --help``.
-    module : str
-        Dotted module name; it must define ``add_arguments(parser) -> None`` and
-        ``run(args) -> int``.
-
-    Returns
-    -------
-    Command
-        The command (not registered anywhere).
+    ``name``, ``help`` and ``description`` are those of :class:`Command`; ``module`` is a dotted
+    module name that defines ``add_arguments(parser) -> None`` and ``run(args) -> int``. The
+    command is returned, not registered anywhere.
     """
 
     def configure(parser: argparse.ArgumentParser) -> None:
@@ -218,3 +207,99 @@ class CommandLine:
             sys.stderr.write(f"{self.prog} {args.command}: interrupted\n")
             return EXIT_INTERRUPTED
         return status
+
+
+# --- Options several command lines share ----------------------------------------------------------
+# Each adds one option (or a group that always goes together) with the same flag, destination, type
+# and metavar wherever it appears; the commands pass their own help text where the option means
+# something different to them.
+
+
+def add_path(
+    p: argparse.ArgumentParser,
+    flag: str,
+    *,
+    metavar: str,
+    help: str,
+    required: bool = False,
+) -> None:
+    """Add the file or directory option ``flag`` (``type=Path``, default None)."""
+    p.add_argument(flag, type=Path, default=None, required=required, metavar=metavar, help=help)
+
+
+def add_number(
+    p: argparse.ArgumentParser,
+    *flags: str,
+    metavar: str,
+    help: str,
+    dest: str | None = None,
+    kind: type[float] | type[int] = float,
+) -> None:
+    """Add a numeric option (``kind``: float or int), default None: the command's own applies.
+
+    ``flags`` are the option and its aliases; ``dest`` the attribute (default: from the first).
+    """
+    name = dest or flags[0].lstrip("-").replace("-", "_")
+    p.add_argument(*flags, dest=name, type=kind, default=None, metavar=metavar, help=help)
+
+
+def add_json(p: argparse.ArgumentParser, help: str = "print the result as JSON") -> None:
+    """Add ``--json``."""
+    p.add_argument("--json", action="store_true", help=help)
+
+
+def add_overrides(p: argparse.ArgumentParser, help: str) -> None:
+    """Add ``--set KEY=VALUE`` (repeatable; stored in ``overrides``)."""
+    p.add_argument(
+        "--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE", help=help
+    )
+
+
+def add_subject(p: argparse.ArgumentParser, help: str) -> None:
+    """Add ``--subject SUBJECT.toml``."""
+    add_path(p, "--subject", metavar="SUBJECT.toml", help=help)
+
+
+def add_sample_rate(p: argparse.ArgumentParser, help: str) -> None:
+    """Add ``--sample-rate-hz HZ``."""
+    add_number(p, "--sample-rate-hz", metavar="HZ", help=help)
+
+
+def add_body_mass_height(
+    p: argparse.ArgumentParser,
+    *,
+    mass_help: str,
+    height_help: str,
+    unit_aliases: bool = False,
+) -> None:
+    """Add ``--body-mass KG`` and ``--height M`` (``body_mass_kg``, ``height_m``).
+
+    With ``unit_aliases`` also accept ``--body-mass-kg`` and ``--height-m``.
+    """
+    mass = ("--body-mass", "--body-mass-kg") if unit_aliases else ("--body-mass",)
+    height = ("--height", "--height-m") if unit_aliases else ("--height",)
+    add_number(p, *mass, dest="body_mass_kg", metavar="KG", help=mass_help)
+    add_number(p, *height, dest="height_m", metavar="M", help=height_help)
+
+
+def add_assist(p: argparse.ArgumentParser, *, assist_help: str, hard_limit_help: str) -> None:
+    """Add the assist law's options: ``--assist A``, ``--source`` and ``--hard-limit NM``."""
+    p.add_argument("--assist", type=float, default=0.5, metavar="A", help=assist_help)
+    p.add_argument(
+        "--source",
+        default="OBS",
+        choices=("ID", "GRF", "OBS"),
+        help="estimate the command follows (default OBS)",
+    )
+    add_number(p, "--hard-limit", metavar="NM", help=hard_limit_help)
+
+
+def add_close_guard(p: argparse.ArgumentParser) -> None:
+    """Add ``--close-guard-us US``."""
+    add_number(
+        p,
+        "--close-guard-us",
+        kind=int,
+        metavar="US",
+        help="an incomplete cycle closes this long before its deadline (default 300)",
+    )

@@ -22,17 +22,12 @@ import sys
 from pathlib import Path
 from typing import Any
 
+import orthosis.cli.app as app
 from orthosis.cli.app import Command, UsageError
 
 
 def configure(p: argparse.ArgumentParser) -> None:
-    """Add the ``calibrate`` arguments to a parser.
-
-    Parameters
-    ----------
-    p : argparse.ArgumentParser
-        The subcommand's parser.
-    """
+    """Add the ``calibrate`` arguments to the subcommand's parser (:attr:`Command.configure`)."""
     p.add_argument(
         "recordings",
         type=Path,
@@ -40,34 +35,19 @@ def configure(p: argparse.ArgumentParser) -> None:
         metavar="RECORDING.csv",
         help="calibration recordings of one wearer (columns: see `orthosis.recording`)",
     )
-    p.add_argument(
-        "--out", type=Path, required=True, metavar="SUBJECT.toml", help="subject file to write"
-    )
-    p.add_argument(
-        "--sample-rate-hz",
-        type=float,
-        default=None,
-        metavar="HZ",
-        help="sample rate; required if a recording has no time_s column",
-    )
-    p.add_argument(
+    app.add_path(p, "--out", required=True, metavar="SUBJECT.toml", help="subject file to write")
+    app.add_sample_rate(p, "sample rate; required if a recording has no time_s column")
+    app.add_path(
+        p,
         "--prior",
-        type=Path,
-        default=None,
         metavar="SUBJECT.toml",
         help="the assumed subject (body and foot): the prior, and the insole geometry the "
         "recordings are read with (default: Table 1 Ref., DESIGN.md's foot)",
     )
-    p.add_argument(
-        "--body-mass",
-        dest="body_mass_kg",
-        type=float,
-        default=None,
-        metavar="KG",
-        help="prior from Winter's tables: body mass (with --height)",
-    )
-    p.add_argument(
-        "--height", dest="height_m", type=float, default=None, metavar="M", help="body height"
+    app.add_body_mass_height(
+        p,
+        mass_help="prior from Winter's tables: body mass (with --height)",
+        height_help="body height",
     )
     p.add_argument(
         "--no-cop-offset",
@@ -88,22 +68,11 @@ def configure(p: argparse.ArgumentParser) -> None:
         help="record that the prior may set unexcited directions (the node refuses the file "
         "otherwise)",
     )
-    p.add_argument("--json", action="store_true", help="print the result as JSON")
+    app.add_json(p)
 
 
 def run(args: argparse.Namespace) -> int:
-    """Run ``orthosis calibrate``.
-
-    Parameters
-    ----------
-    args : argparse.Namespace
-        Parsed arguments (see :func:`configure`).
-
-    Returns
-    -------
-    int
-        Exit status.
-    """
+    """Run ``orthosis calibrate`` (:attr:`Command.run`); returns the exit status."""
     import dataclasses
 
     from orthosis.calibration import (

@@ -14,17 +14,12 @@ import sys
 from pathlib import Path
 from typing import Any, TextIO
 
+import orthosis.cli.app as app
 from orthosis.cli.app import Command, UsageError
 
 
 def configure(p: argparse.ArgumentParser) -> None:
-    """Add the ``estimate`` arguments to a parser.
-
-    Parameters
-    ----------
-    p : argparse.ArgumentParser
-        The subcommand's parser.
-    """
+    """Add the ``estimate`` arguments to the subcommand's parser (:attr:`Command.configure`)."""
     p.add_argument(
         "input",
         type=Path,
@@ -39,65 +34,37 @@ def configure(p: argparse.ArgumentParser) -> None:
         help="the estimates: CSV, OpenSim .sto, or - for standard output (default: none, only "
         "the summary)",
     )
-    p.add_argument(
-        "--sample-rate-hz",
-        type=float,
-        default=None,
-        metavar="HZ",
-        help="sample rate; required if the input has no time column (otherwise the median "
+    app.add_sample_rate(
+        p,
+        "sample rate; required if the input has no time column (otherwise the median "
         "interval of the timestamps gives it)",
     )
-    p.add_argument(
-        "--subject",
-        type=Path,
-        default=None,
-        metavar="SUBJECT.toml",
-        help="subject and estimator parameters (see orthosis.sim.subject)",
-    )
-    p.add_argument(
-        "--body-mass",
-        "--body-mass-kg",
-        dest="body_mass_kg",
-        type=float,
-        default=None,
-        metavar="KG",
-        help="body mass: segment parameters from Winter's tables",
-    )
-    p.add_argument(
-        "--height",
-        "--height-m",
-        dest="height_m",
-        type=float,
-        default=None,
-        metavar="M",
-        help="body height (with --body-mass)",
+    app.add_subject(p, "subject and estimator parameters (see orthosis.sim.subject)")
+    app.add_body_mass_height(
+        p,
+        mass_help="body mass: segment parameters from Winter's tables",
+        height_help="body height (with --body-mass)",
+        unit_aliases=True,
     )
     p.add_argument(
         "--seat-calibration",
         action="store_true",
         help="build the seat model from the seated pose measured at start-up",
     )
-    p.add_argument(
+    app.add_number(
+        p,
         "--cutoff-hz",
-        type=float,
-        default=None,
         metavar="HZ",
         help="SVF cutoff (default 40 Hz; must be below half the sample rate)",
     )
-    p.add_argument(
-        "--set",
-        dest="overrides",
-        action="append",
-        default=[],
-        metavar="KEY=VALUE",
-        help="an estimator setting, as in a subject file: svf.cutoff_hz=20, "
+    app.add_overrides(
+        p,
+        "an estimator setting, as in a subject file: svf.cutoff_hz=20, "
         "estimator.grf_shear=false, body.m3=30, foot.toe_m=0.16, observer.measurement_noise=[50, "
         "50] (repeatable; the value is TOML)",
     )
-    p.add_argument(
-        "--start", type=float, default=None, metavar="S", help="first time to estimate (s)"
-    )
-    p.add_argument("--end", type=float, default=None, metavar="S", help="last time to estimate (s)")
+    app.add_number(p, "--start", metavar="S", help="first time to estimate (s)")
+    app.add_number(p, "--end", metavar="S", help="last time to estimate (s)")
     p.add_argument(
         "--columns",
         default=None,
@@ -105,14 +72,13 @@ def configure(p: argparse.ArgumentParser) -> None:
         help="map the file's column names to ours, e.g. "
         "knee_flexion_deg=KneeAngle,toe_normal_n=Fz_toe",
     )
-    p.add_argument(
+    app.add_path(
+        p,
         "--figure",
-        type=Path,
-        default=None,
         metavar="FILE",
         help="draw the knee estimates over time (lost samples shaded): .png, .svg or .pdf",
     )
-    p.add_argument("--json", action="store_true", help="print the summary as JSON")
+    app.add_json(p, "print the summary as JSON")
 
 
 EPILOG = """\
@@ -219,18 +185,7 @@ def _print_summary(doc: dict[str, Any], stream: TextIO) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    """Run ``orthosis estimate``.
-
-    Parameters
-    ----------
-    args : argparse.Namespace
-        Parsed arguments (see :func:`configure`).
-
-    Returns
-    -------
-    int
-        Exit status.
-    """
+    """Run ``orthosis estimate`` (:attr:`Command.run`); returns the exit status."""
     import dataclasses
     import json
 

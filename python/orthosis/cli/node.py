@@ -25,22 +25,16 @@ import json
 import logging
 import sys
 import threading
-from pathlib import Path
 from typing import Any
 
+import orthosis.cli.app as app
 from orthosis.cli.app import Command, UsageError
 
 log = logging.getLogger("orthosis.node")
 
 
 def configure(p: argparse.ArgumentParser) -> None:
-    """Add the ``node`` arguments to a parser.
-
-    Parameters
-    ----------
-    p : argparse.ArgumentParser
-        The subcommand's parser.
-    """
+    """Add the ``node`` arguments to the subcommand's parser (:attr:`Command.configure`)."""
     p.add_argument(
         "--interface",
         required=True,
@@ -48,10 +42,10 @@ def configure(p: argparse.ArgumentParser) -> None:
         help="python-can interface: socketcan, virtual, pcan, kvaser, ...",
     )
     p.add_argument("--channel", required=True, metavar="C", help="channel, e.g. can0")
-    p.add_argument(
+    app.add_number(
+        p,
         "--bitrate",
-        type=int,
-        default=None,
+        kind=int,
         metavar="BPS",
         help="bit rate for interfaces that set it (the contract is 1000000)",
     )
@@ -62,58 +56,26 @@ def configure(p: argparse.ArgumentParser) -> None:
         help="scenario whose estimator section gives the estimators' model (default noise: "
         "Table 1 Ref.)",
     )
-    p.add_argument(
-        "--set",
-        dest="overrides",
-        action="append",
-        default=[],
-        metavar="KEY=VALUE",
-        help="override a scenario value (e.g. estimator.seat_calibration=true)",
-    )
-    p.add_argument(
-        "--subject",
-        type=Path,
-        default=None,
-        metavar="SUBJECT.toml",
-        help="the estimators' model from a subject file written by `orthosis calibrate`; the "
+    app.add_overrides(p, "override a scenario value (e.g. estimator.seat_calibration=true)")
+    app.add_subject(
+        p,
+        "the estimators' model from a subject file written by `orthosis calibrate`; the "
         "node refuses one with non-physical values, an unexcited direction or no provenance",
     )
-    p.add_argument(
-        "--assist",
-        type=float,
-        default=0.5,
-        metavar="A",
-        help="assist ratio a = motor / wearer (default 0.5)",
-    )
-    p.add_argument(
-        "--source",
-        default="OBS",
-        choices=("ID", "GRF", "OBS"),
-        help="estimate the command follows (default OBS)",
-    )
-    p.add_argument(
-        "--hard-limit",
-        type=float,
-        default=None,
-        metavar="NM",
-        help="hard torque limit, N m (default: the core's, 120)",
+    app.add_assist(
+        p,
+        assist_help="assist ratio a = motor / wearer (default 0.5)",
+        hard_limit_help="hard torque limit, N m (default: the core's, 120)",
     )
     stop = p.add_mutually_exclusive_group()
     stop.add_argument("--cycles", type=int, default=None, metavar="N", help="stop after N cycles")
     stop.add_argument(
         "--duration", type=float, default=None, metavar="S", help="stop after S seconds"
     )
-    p.add_argument(
-        "--close-guard-us",
-        type=int,
-        default=None,
-        metavar="US",
-        help="an incomplete cycle closes this long before its deadline (default 300)",
-    )
-    p.add_argument(
+    app.add_close_guard(p)
+    app.add_path(
+        p,
         "--log",
-        type=Path,
-        default=None,
         metavar="FILE",
         help="log every frame received and sent (.blf, .asc or .log), written in the background",
     )
@@ -137,22 +99,11 @@ def configure(p: argparse.ArgumentParser) -> None:
         action="store_false",
         help="be the bus's time master: run the cycles from the node's start (the default)",
     )
-    p.add_argument("--json", action="store_true", help="print the summary as JSON")
+    app.add_json(p, "print the summary as JSON")
 
 
 def run(args: argparse.Namespace) -> int:
-    """Run the node until its stop condition.
-
-    Parameters
-    ----------
-    args : argparse.Namespace
-        Parsed arguments (see :func:`configure`).
-
-    Returns
-    -------
-    int
-        Exit status (0).
-    """
+    """Run the node until its stop condition (:attr:`Command.run`); returns the exit status."""
     import can
 
     from orthosis import _core

@@ -26,6 +26,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any, TextIO
 
+import orthosis.cli.app as app
 from orthosis.cli.app import Command, UsageError
 
 log = logging.getLogger("orthosis.cli")
@@ -43,13 +44,7 @@ def _seed(text: str) -> int:
 
 
 def configure(p: argparse.ArgumentParser) -> None:
-    """Add the ``simulate`` arguments to a parser.
-
-    Parameters
-    ----------
-    p : argparse.ArgumentParser
-        The subcommand's parser.
-    """
+    """Add the ``simulate`` arguments to the subcommand's parser (:attr:`Command.configure`)."""
     p.add_argument(
         "--scenario",
         default=None,
@@ -67,13 +62,9 @@ def configure(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--json", action="store_true", help="print the metrics JSON to stdout instead of the table"
     )
-    p.add_argument(
-        "--set",
-        dest="overrides",
-        action="append",
-        default=[],
-        metavar="KEY=VALUE",
-        help="override a scenario value, e.g. svf.cutoff_hz=20 or "
+    app.add_overrides(
+        p,
+        "override a scenario value, e.g. svf.cutoff_hz=20 or "
         "sensors.insole_rate_hz=100 (repeatable; the value is TOML)",
     )
     p.add_argument(
@@ -106,12 +97,8 @@ def configure(p: argparse.ArgumentParser) -> None:
         "wearer (default scenario: calibration; or calibration-gentle, or a file): adds "
         "estimators_calibrated",
     )
-    p.add_argument(
-        "--subject",
-        type=Path,
-        default=None,
-        metavar="SUBJECT.toml",
-        help="the estimators use this subject file's model (e.g. from `orthosis calibrate`)",
+    app.add_subject(
+        p, "the estimators use this subject file's model (e.g. from `orthosis calibrate`)"
     )
     p.add_argument("--no-figures", action="store_true", help="skip the figures")
     p.add_argument(
@@ -253,18 +240,7 @@ def _parse_overrides(args: argparse.Namespace) -> dict[str, Any]:
 
 
 def run(args: argparse.Namespace) -> int:
-    """Run ``orthosis simulate``.
-
-    Parameters
-    ----------
-    args : argparse.Namespace
-        Parsed arguments (see :func:`configure`).
-
-    Returns
-    -------
-    int
-        Exit status.
-    """
+    """Run ``orthosis simulate`` (:attr:`Command.run`); returns the exit status."""
     from orthosis.sim.scenarios import SCENARIO_NAMES, load_scenario
 
     overrides = _parse_overrides(args)
