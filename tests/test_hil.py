@@ -236,7 +236,8 @@ def test_silence_on_a_schedule_removes_exactly_its_frames() -> None:
     assert res.frames_received == res.frames_sent - 30
     # Samples 1200..1229 have no insole reading; it is valid just before and just after. The node
     # steps each of those samples once it leaves the delay horizon (H cycles after its SYNC).
-    h = res.config.node_kwargs().get("delay_horizon_cycles", _core.NodeConfig().delay_horizon_cycles)
+    default_h = _core.NodeConfig().delay_horizon_cycles
+    h = res.config.node_kwargs().get("delay_horizon_cycles", default_h)
     insole_valid = {s: inputs[2] for s, _c, inputs, _nm, _ok in res.history["stepped"]}
     assert not any(insole_valid[k] for k in range(1200, 1230))
     assert all(insole_valid[k] for k in range(1190, 1200)) and insole_valid[1230]

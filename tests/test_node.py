@@ -113,7 +113,7 @@ def test_node_on_a_bus_of_its_own_matches_the_core(frames_600: list[list[can.Mes
     status = [m for m in bus.sent if m.arbitration_id == STATUS]
     # One command per cycle, sent as the next cycle's SYNC (the first an OFF command), and a
     # status every tenth: exactly what the core gave, bit for bit.
-    assert [bytes(m.data) for m in commands] == [bytes(reference_first)] + expected[:-1]
+    assert [bytes(m.data) for m in commands] == [bytes(reference_first), *expected[:-1]]
     assert len(status) == 60
     h = node.history.arrays()
     assert h["cycle"].tolist() == list(range(600))

@@ -1,6 +1,8 @@
-"""``orthosis node`` says what it does (issue 11 item 6): the interface, the channel and the frames
-it waits for; when each input starts and stops arriving; the states and fault codes at the end;
-one line for an interface this machine does not have.
+"""``orthosis node`` says what it does (issue 11 item 6).
+
+The interface, the channel and the frames it waits for; when each input starts and stops
+arriving; the states and fault codes at the end; one line for an interface this machine does not
+have.
 """
 
 from __future__ import annotations

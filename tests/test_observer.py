@@ -208,7 +208,8 @@ def test_invalid_angles_predict_only(
     assert not np.any(out["valid"][angle_bad, 0])  # ID flagged whenever an angle is missing
     # ... and until the SVF has settled again: valid exactly when both angles were valid for
     # the last id_settle_samples samples (the start included).
-    settle = orthosis.Estimator(orthosis.EstimatorConfig(body=ref_body, foot=foot)).id_settle_samples
+    config = orthosis.EstimatorConfig(body=ref_body, foot=foot)
+    settle = orthosis.Estimator(config).id_settle_samples
     run = 0
     expected = np.zeros(n, dtype=bool)
     for k in range(n):

@@ -117,7 +117,10 @@ def test_spreadsheet_csv_with_a_bom_and_own_column_names(tmp_path: Path, motion:
     path = tmp_path / "excel.csv"
     path.write_bytes(b"\xef\xbb\xbf" + text.encode())
     out = tmp_path / "est.csv"
-    mapping = "time_s=Time,ankle_angle_deg=Ankle,knee_flexion_deg=Knee,toe_normal_n=Toe,heel_normal_n=Heel"
+    mapping = (
+        "time_s=Time,ankle_angle_deg=Ankle,knee_flexion_deg=Knee,toe_normal_n=Toe,"
+        "heel_normal_n=Heel"
+    )
     assert main(["estimate", str(path), "--out", str(out), "--columns", mapping]) == 0
     rows = np.genfromtxt(out, delimiter=",", names=True)
     assert rows.shape[0] == 3001 and rows["obs_valid"][100:].all()
@@ -161,8 +164,10 @@ def test_opensim_sto_written_and_read_back(tmp_path: Path, motion: dict) -> None
 
 
 def test_opensim_mot_conventions(tmp_path: Path, motion: dict) -> None:
-    """OpenSim's ankle (dorsiflexion, 0 = foot at right angles), knee (flexion negative), degrees,
-    and a lab-frame CoP are mapped onto ours.
+    """OpenSim's conventions are mapped onto ours.
+
+    The ankle (dorsiflexion, 0 = foot at right angles), the knee (flexion negative), degrees and a
+    lab-frame CoP.
     """
     s = motion["samples"]
     foot = orthosis.FootParams()

@@ -1,7 +1,8 @@
 """The recording pipeline: the file's columns to the estimator's samples, in blocks.
 
 Columns
-    ``--columns ours=theirs,...`` renames the file's columns to ours first. Ours (units in the name):
+    ``--columns ours=theirs,...`` renames the file's columns to ours first. Ours (units in the
+    name):
     ``time_s`` (or ``time_ms``, ``time_us``; optional with a given rate), ``ankle_angle_rad`` or
     ``_deg``, ``knee_flexion_rad`` or ``_deg``, the insole as ``toe_normal_n`` + ``heel_normal_n``
     or as ``normal_force_n`` + ``cop_m`` (the centre of pressure along the foot, m, positive toward
@@ -556,7 +557,8 @@ class RecordingStream:
                 if not good.all():
                     i = int(np.argmax(~good))
                     raise ShapeError(
-                        f"{self.path}:{lines[i]}: column {name!r} must hold 0 or 1, got {flags[i]!r}"
+                        f"{self.path}:{lines[i]}: column {name!r} must hold 0 or 1, "
+                        f"got {flags[i]!r}"
                     )
                 ok[:, j] &= flags == 1.0
         samples[pos] = np.where(finite, raw, 0.0)

@@ -12,7 +12,7 @@ from __future__ import annotations
 import logging
 import time
 from collections.abc import Iterable, Sequence
-from typing import Any
+from typing import Any, Protocol
 
 import can
 
@@ -20,6 +20,7 @@ from orthosis.node.clock import CycleClock
 
 __all__ = [
     "NOT_A_CONTRACT_FRAME",
+    "FrameListener",
     "FrameMessage",
     "NodeBus",
     "copy_frame",
@@ -28,6 +29,13 @@ __all__ = [
 ]
 
 log = logging.getLogger("orthosis.node")
+
+class FrameListener(Protocol):
+    """What the node gives its frames to: a :class:`can.Listener`, or anything with this method."""
+
+    def on_message_received(self, msg: can.Message) -> None:
+        """Take one frame received or sent by the node (sent frames: ``is_rx = False``)."""
+
 
 #: Node-level verdict for a frame the core is never given (remote, error, extended-ID or FD frame).
 NOT_A_CONTRACT_FRAME = -1
@@ -123,7 +131,7 @@ class NodeBus:
     clock : CycleClock
         The node's clock: receive timeouts, and the timestamps of frames received in simulated
         time and of every frame sent.
-    listeners : sequence of can.Listener
+    listeners : sequence of FrameListener
         Every frame the node takes and sends is given to each (sent frames: ``is_rx = False``).
     channel : str, optional
         Channel written into the sent frames.
@@ -135,7 +143,7 @@ class NodeBus:
         self,
         bus: can.BusABC,
         clock: CycleClock,
-        listeners: Sequence[can.Listener],
+        listeners: Sequence[FrameListener],
         channel: str | None,
         errors: dict[str, int],
     ) -> None:

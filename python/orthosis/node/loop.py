@@ -15,7 +15,7 @@ import can
 
 from orthosis import _core, wire
 from orthosis.errors import ConfigError, OrthosisError
-from orthosis.node.canio import NodeBus, frames_of, is_contract_frame
+from orthosis.node.canio import FrameListener, NodeBus, frames_of, is_contract_frame
 from orthosis.node.clock import CycleClock, WallClock
 from orthosis.node.history import DurationHistogram, NodeHistory
 from orthosis.node.realtime import reduce_timer_slack, set_realtime_priority
@@ -80,7 +80,7 @@ class EstimatorNode:
         The per-cycle core, or its configuration (a core is built from it).
     clock : CycleClock, optional
         Time base; default a :class:`WallClock` at the core's sample period.
-    listeners : sequence of can.Listener, optional
+    listeners : sequence of FrameListener (e.g. can.Listener), optional
         Every frame received and sent is passed to each (``on_message_received``); sent frames
         have ``is_rx = False``.
     close_guard_us : int
@@ -107,7 +107,7 @@ class EstimatorNode:
         bus: can.BusABC,
         core: _core.NodeCore | _core.NodeConfig,
         clock: CycleClock | None = None,
-        listeners: Sequence[can.Listener] = (),
+        listeners: Sequence[FrameListener] = (),
         close_guard_us: int = DEFAULT_CLOSE_GUARD_US,
         channel: str | None = None,
         sync: bool = False,
