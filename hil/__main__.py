@@ -231,10 +231,20 @@ def print_tables(result: Any, stream: TextIO) -> None:
             + ", ".join(f"{k} -> {v} frames" for k, v in result.injected.items())
             + "\n"
         )
-    states: dict[str, int] = {}
-    for s in result.history["state"]:
-        states[s] = states.get(s, 0) + 1
-    stream.write("node states: " + ", ".join(f"{k} {v}" for k, v in states.items()) + "\n")
+    stream.write(
+        "node states: " + ", ".join(f"{k} {v}" for k, v in doc["states"].items()) + "; faults "
+        "raised: " + (", ".join(doc["faults_raised"]) or "none") + "\n"
+    )
+    sm, age = doc["samples"], doc["estimate_age_cycles"]
+    wvd = doc["wire_vs_decoded_max_nm"]
+    stream.write(
+        f"samples: {sm['stepped']} stepped, {sm['lost']} lost (a reading never came within the "
+        f"horizon), {sm['late_rejected']} readings LATE; estimate age (cycles) p50 "
+        f"{_fmt(age['p50'], '.0f')}, p99 {_fmt(age['p99'], '.0f')}, max {_fmt(age['max'], '.0f')}\n"
+        "node vs Estimator.run on the decoded readings, largest difference (N m): "
+        + ", ".join(f"{k} {_fmt(v, '.2g')}" for k, v in wvd.items())
+        + "\n"
+    )
     a = doc["assist"]
     stream.write(
         f"\nassist: ratio {a['ratio']}, source {a['source']}"
