@@ -7,61 +7,29 @@
 //! The wearer sits still at the `cop-step` scenario's first sample, with the default node
 //! configuration (start-up 250 cycles, so cycle 300 assists).
 
-use orthosis_estimator::node::{Node, NodeConfig, RxFrame, Verdict};
+mod common;
+
+use common::{
+    counter, drive_frame, encoder_frame, insole_frame, rx_all, Data, ANKLE, HEEL, KNEE, TOE,
+};
+use orthosis_estimator::node::{Node, NodeConfig, Verdict};
 use orthosis_estimator::wire::{
-    AliveCounter, DriveFeedback, DriveState, EStop, EStopSource, EstimatorState, FaultCode, Insole,
-    JointEncoder, ReEnableRequest, TorqueLimitRequest, WireFrame, DRIVE_FEEDBACK_ID, ESTOP_ID,
-    FRAME_LEN, INSOLE_ID, JOINT_ENCODER_ID, RE_ENABLE_REQUEST_ID, TORQUE_LIMIT_REQUEST_ID,
+    DriveFeedback, DriveState, EStop, EStopSource, EstimatorState, FaultCode, JointEncoder,
+    ReEnableRequest, TorqueLimitRequest, WireFrame, DRIVE_FEEDBACK_ID, ESTOP_ID, FRAME_LEN,
+    INSOLE_ID, JOINT_ENCODER_ID, RE_ENABLE_REQUEST_ID, TORQUE_LIMIT_REQUEST_ID,
 };
 use proptest::prelude::*;
 
-const ANKLE: f64 = 1.745_329_251_994_329_5;
-const KNEE: f64 = 1.658_062_789_394_613_2;
-const TOE: f64 = 24.605_489_433_054_16;
-const HEEL: f64 = 79.380_510_566_946_2;
-
-type Data = [u8; FRAME_LEN];
-
-fn counter(n: u64) -> AliveCounter {
-    AliveCounter::new((n % 15) as u8).unwrap()
-}
-
 fn encoder(n: u64, ankle_fault: bool, knee_fault: bool) -> Data {
-    JointEncoder {
-        sync_counter: Some(counter(n)),
-        ankle_fault,
-        knee_fault,
-        ankle_angle_rad: ANKLE,
-        knee_flexion_rad: KNEE,
-    }
-    .encode(counter(n))
-    .unwrap()
-    .data
+    encoder_frame(n, n, (ANKLE, KNEE), ankle_fault, knee_fault)
 }
 
 fn insole(n: u64, fault: bool) -> Data {
-    Insole {
-        sync_counter: Some(counter(n)),
-        fault,
-        toe_normal_n: TOE,
-        heel_normal_n: HEEL,
-        toe_shear_n: 0.0,
-        heel_shear_n: 0.0,
-    }
-    .encode(counter(n))
-    .unwrap()
-    .data
+    insole_frame(n, n, (TOE, HEEL), fault)
 }
 
 fn drive(n: u64, state: DriveState) -> Data {
-    DriveFeedback {
-        state,
-        motor_torque_nm: 0.0,
-        last_command_counter: None,
-    }
-    .encode(counter(n))
-    .unwrap()
-    .data
+    drive_frame(n, state)
 }
 
 fn estop(n: u64) -> Data {
@@ -101,13 +69,7 @@ fn genuine(n: u64) -> Vec<Frame> {
 }
 
 fn run(node: &mut Node, n: u64, frames: &[Frame]) -> (Vec<Verdict>, f64) {
-    let rx: Vec<RxFrame<'_>> = frames
-        .iter()
-        .map(|(id, d)| RxFrame {
-            id: u32::from(*id),
-            data: d,
-        })
-        .collect();
+    let rx = rx_all(frames);
     let mut v = vec![Verdict::Overflow; rx.len()];
     let out = node.cycle(n, &rx, &mut v, 5.0, false);
     (v, out.command_nm)
@@ -148,30 +110,11 @@ fn a_drive_fault_acts_whatever_drive_frame_follows_it_in_the_cycle() {
 
 /// A second reading of the same sample (same SYNC echo, next alive counter): REPEATED.
 fn encoder_again(n: u64, alive: u64, ankle_fault: bool) -> Data {
-    JointEncoder {
-        sync_counter: Some(counter(n)),
-        ankle_fault,
-        knee_fault: false,
-        ankle_angle_rad: ANKLE,
-        knee_flexion_rad: KNEE,
-    }
-    .encode(counter(alive))
-    .unwrap()
-    .data
+    encoder_frame(n, alive, (ANKLE, KNEE), ankle_fault, false)
 }
 
 fn insole_again(n: u64, alive: u64, fault: bool) -> Data {
-    Insole {
-        sync_counter: Some(counter(n)),
-        fault,
-        toe_normal_n: TOE,
-        heel_normal_n: HEEL,
-        toe_shear_n: 0.0,
-        heel_shear_n: 0.0,
-    }
-    .encode(counter(alive))
-    .unwrap()
-    .data
+    insole_frame(n, alive, (TOE, HEEL), fault)
 }
 
 #[test]
@@ -193,13 +136,7 @@ fn a_sensor_fault_acts_whatever_frame_follows_it_in_the_cycle() {
             frames.swap(0, 1);
             frames.swap(2, 3);
         }
-        let rx: Vec<RxFrame<'_>> = frames
-            .iter()
-            .map(|(id, d)| RxFrame {
-                id: u32::from(*id),
-                data: d,
-            })
-            .collect();
+        let rx = rx_all(&frames);
         let mut v = vec![Verdict::Overflow; rx.len()];
         let out = node.cycle(n, &rx, &mut v, 5.0, false);
         let first = [Verdict::Accepted, Verdict::Repeated];
@@ -350,13 +287,7 @@ fn event() -> impl Strategy<Value = Event> {
 /// What the node is after a cycle and 60 more genuine cycles: state, fault, command, limit, the
 /// self-check flag, and the validity of the inputs in the cycle itself.
 fn outcome(mut node: Node, n: u64, frames: &[Frame]) -> (Vec<(u16, Data)>, String) {
-    let rx: Vec<RxFrame<'_>> = frames
-        .iter()
-        .map(|(id, d)| RxFrame {
-            id: u32::from(*id),
-            data: d,
-        })
-        .collect();
+    let rx = rx_all(frames);
     let mut v = vec![Verdict::Overflow; rx.len()];
     let out = node.cycle(n, &rx, &mut v, 5.0, false);
     let mut accepted: Vec<(u16, Data)> = frames

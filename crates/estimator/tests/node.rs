@@ -6,13 +6,18 @@
 //! The wearer sits still at the `cop-step` scenario's first sample (ankle 100 deg, knee flexion
 //! 95 deg, toe 24.6 N, heel 79.4 N), with the default estimator configuration.
 
+mod common;
+
+use common::{
+    counter, drive_frame, encoder_frame, insole_frame, rx_all, rx_frame, Data, ANKLE, HEEL, KNEE,
+    TOE,
+};
 use orthosis_estimator::node::{
     Node, NodeConfig, RxFrame, Verdict, MAX_DELAY_HORIZON_CYCLES, MAX_FRAMES_PER_CYCLE,
 };
 use orthosis_estimator::wire::{
-    decode_any, AliveCounter, DriveFeedback, DriveState, EstimatorState, FaultCode, Insole,
-    JointEncoder, WireFrame, DRIVE_FEEDBACK_ID, FRAME_LEN, INSOLE_ID, JOINT_ENCODER_ID,
-    KNEE_TORQUE_COMMAND_ID,
+    decode_any, DriveState, EstimatorState, FaultCode, WireFrame, DRIVE_FEEDBACK_ID, FRAME_LEN,
+    INSOLE_ID, JOINT_ENCODER_ID, KNEE_TORQUE_COMMAND_ID,
 };
 use proptest::prelude::*;
 use std::alloc::{GlobalAlloc, Layout, System};
@@ -50,51 +55,16 @@ fn allocations() -> usize {
     ALLOCATIONS.with(Cell::get)
 }
 
-const ANKLE: f64 = 1.745_329_251_994_329_5;
-const KNEE: f64 = 1.658_062_789_394_613_2;
-const TOE: f64 = 24.605_489_433_054_16;
-const HEEL: f64 = 79.380_510_566_946_2;
-
-fn counter(n: u64) -> AliveCounter {
-    AliveCounter::new((n % 15) as u8).unwrap()
+fn encoder(n: u64, ankle: f64) -> Data {
+    encoder_frame(n, n, (ankle, KNEE), false, false)
 }
 
-fn encoder(n: u64, ankle: f64) -> [u8; FRAME_LEN] {
-    JointEncoder {
-        sync_counter: Some(counter(n)),
-        ankle_fault: false,
-        knee_fault: false,
-        ankle_angle_rad: ankle,
-        knee_flexion_rad: KNEE,
-    }
-    .encode(counter(n))
-    .unwrap()
-    .data
+fn insole(n: u64) -> Data {
+    insole_frame(n, n, (TOE, HEEL), false)
 }
 
-fn insole(n: u64) -> [u8; FRAME_LEN] {
-    Insole {
-        sync_counter: Some(counter(n)),
-        fault: false,
-        toe_normal_n: TOE,
-        heel_normal_n: HEEL,
-        toe_shear_n: 0.0,
-        heel_shear_n: 0.0,
-    }
-    .encode(counter(n))
-    .unwrap()
-    .data
-}
-
-fn drive(n: u64) -> [u8; FRAME_LEN] {
-    DriveFeedback {
-        state: DriveState::Enabled,
-        motor_torque_nm: 0.0,
-        last_command_counter: None,
-    }
-    .encode(counter(n))
-    .unwrap()
-    .data
+fn drive(n: u64) -> Data {
+    drive_frame(n, DriveState::Enabled)
 }
 
 struct Genuine {
@@ -113,18 +83,9 @@ impl Genuine {
     }
     fn frames(&self) -> [RxFrame<'_>; 3] {
         [
-            RxFrame {
-                id: u32::from(JOINT_ENCODER_ID),
-                data: &self.enc,
-            },
-            RxFrame {
-                id: u32::from(INSOLE_ID),
-                data: &self.ins,
-            },
-            RxFrame {
-                id: u32::from(DRIVE_FEEDBACK_ID),
-                data: &self.drv,
-            },
+            rx_frame(JOINT_ENCODER_ID, &self.enc),
+            rx_frame(INSOLE_ID, &self.ins),
+            rx_frame(DRIVE_FEEDBACK_ID, &self.drv),
         ]
     }
 }
@@ -167,18 +128,9 @@ fn verdicts_of_bad_frames() {
             id: 0x123,
             data: &[1, 2, 3],
         },
-        RxFrame {
-            id: u32::from(KNEE_TORQUE_COMMAND_ID),
-            data: &g.enc,
-        },
-        RxFrame {
-            id: u32::from(JOINT_ENCODER_ID),
-            data: short,
-        },
-        RxFrame {
-            id: u32::from(INSOLE_ID),
-            data: &corrupt,
-        },
+        rx_frame(KNEE_TORQUE_COMMAND_ID, &g.enc),
+        rx_frame(JOINT_ENCODER_ID, short),
+        rx_frame(INSOLE_ID, &corrupt),
         RxFrame {
             id: u32::from(INSOLE_ID),
             data: &g.enc, // an encoder frame on the insole's ID
@@ -213,10 +165,7 @@ fn angle_jump_is_implausible() {
     let enc = encoder(300, ANKLE + 0.05);
     let g = Genuine::new(300);
     let frames = [
-        RxFrame {
-            id: u32::from(JOINT_ENCODER_ID),
-            data: &enc,
-        },
+        rx_frame(JOINT_ENCODER_ID, &enc),
         g.frames()[1],
         g.frames()[2],
     ];
@@ -239,30 +188,13 @@ fn moving(n: u64) -> (f64, f64, f64, f64) {
     )
 }
 
-fn moving_frames(n: u64) -> [[u8; FRAME_LEN]; 3] {
+fn moving_frames(n: u64) -> [Data; 3] {
     let (a, k, toe, heel) = moving(n);
-    let enc = JointEncoder {
-        sync_counter: Some(counter(n)),
-        ankle_fault: false,
-        knee_fault: false,
-        ankle_angle_rad: a,
-        knee_flexion_rad: k,
-    }
-    .encode(counter(n))
-    .unwrap()
-    .data;
-    let ins = Insole {
-        sync_counter: Some(counter(n)),
-        fault: false,
-        toe_normal_n: toe,
-        heel_normal_n: heel,
-        toe_shear_n: 0.0,
-        heel_shear_n: 0.0,
-    }
-    .encode(counter(n))
-    .unwrap()
-    .data;
-    [enc, ins, drive(n)]
+    [
+        encoder_frame(n, n, (a, k), false, false),
+        insole_frame(n, n, (toe, heel), false),
+        drive(n),
+    ]
 }
 
 const IDS: [u16; 3] = [JOINT_ENCODER_ID, INSOLE_ID, DRIVE_FEEDBACK_ID];
@@ -293,18 +225,12 @@ fn run_delivered(
     let mut per_sample = vec![None; cycles as usize];
     let mut verdicts = Vec::new();
     for n in 0..cycles {
-        let frames: Vec<([u8; FRAME_LEN], u16)> = deliver(n)
+        let frames: Vec<(u16, Data)> = deliver(n)
             .into_iter()
             .filter(|(s, _)| *s < cycles)
-            .map(|(s, i)| (moving_frames(s)[i], IDS[i]))
+            .map(|(s, i)| (IDS[i], moving_frames(s)[i]))
             .collect();
-        let rx: Vec<RxFrame<'_>> = frames
-            .iter()
-            .map(|(d, id)| RxFrame {
-                id: u32::from(*id),
-                data: d,
-            })
-            .collect();
+        let rx = rx_all(&frames);
         let mut v = vec![Verdict::Overflow; rx.len()];
         node.cycle(n, &rx, &mut v, 5.0, false);
         verdicts.extend(v);
@@ -453,19 +379,10 @@ fn silence_degrades_and_stops_h_cycles_later_than_at_h_0() {
         let mut first = (None, None);
         for n in 0..700u64 {
             let f = moving_frames(n);
-            let mut rx = vec![RxFrame {
-                id: u32::from(DRIVE_FEEDBACK_ID),
-                data: &f[2],
-            }];
-            rx.push(RxFrame {
-                id: u32::from(JOINT_ENCODER_ID),
-                data: &f[0],
-            });
+            let mut rx = vec![rx_frame(DRIVE_FEEDBACK_ID, &f[2])];
+            rx.push(rx_frame(JOINT_ENCODER_ID, &f[0]));
             if n < 500 {
-                rx.push(RxFrame {
-                    id: u32::from(INSOLE_ID),
-                    data: &f[1],
-                });
+                rx.push(rx_frame(INSOLE_ID, &f[1]));
             }
             let mut v = vec![Verdict::Overflow; rx.len()];
             let out = node.cycle(n, &rx, &mut v, 5.0, false);
@@ -500,21 +417,15 @@ fn a_delay_that_grows_past_the_horizon_is_a_fault_once_it_leaves_it() {
     for n in 0..2000u64 {
         let mut frames = vec![];
         let f = moving_frames(n);
-        frames.push((f[1], INSOLE_ID));
-        frames.push((f[2], DRIVE_FEEDBACK_ID));
+        frames.push((INSOLE_ID, f[1]));
+        frames.push((DRIVE_FEEDBACK_ID, f[2]));
         // the encoder readings whose delay makes them arrive now
         for s in n.saturating_sub(20)..=n {
             if s + delay(s) == n {
-                frames.push((moving_frames(s)[0], JOINT_ENCODER_ID));
+                frames.push((JOINT_ENCODER_ID, moving_frames(s)[0]));
             }
         }
-        let rx: Vec<RxFrame<'_>> = frames
-            .iter()
-            .map(|(d, id)| RxFrame {
-                id: u32::from(*id),
-                data: d,
-            })
-            .collect();
+        let rx = rx_all(&frames);
         let mut v = vec![Verdict::Overflow; rx.len()];
         let out = node.cycle(n, &rx, &mut v, 5.0, false);
         if delay(n) <= h {
@@ -567,20 +478,11 @@ fn catch_up_steps_at_most_the_horizon_plus_one_samples_in_a_cycle() {
         let data: Vec<[[u8; FRAME_LEN]; 3]> = samples.iter().map(|s| moving_frames(*s)).collect();
         let mut rx = vec![];
         for d in &data {
-            rx.push(RxFrame {
-                id: u32::from(JOINT_ENCODER_ID),
-                data: &d[0],
-            });
-            rx.push(RxFrame {
-                id: u32::from(INSOLE_ID),
-                data: &d[1],
-            });
+            rx.push(rx_frame(JOINT_ENCODER_ID, &d[0]));
+            rx.push(rx_frame(INSOLE_ID, &d[1]));
         }
         let drv = drive(n);
-        rx.push(RxFrame {
-            id: u32::from(DRIVE_FEEDBACK_ID),
-            data: &drv,
-        });
+        rx.push(rx_frame(DRIVE_FEEDBACK_ID, &drv));
         let mut v = vec![Verdict::Overflow; rx.len()];
         let out = node.cycle(n, &rx, &mut v, 5.0, false);
         assert!(
@@ -610,20 +512,11 @@ fn a_held_command_never_grows() {
     for n in 0..560u64 {
         let f = moving_frames(n);
         let mut rx = vec![
-            RxFrame {
-                id: u32::from(JOINT_ENCODER_ID),
-                data: &f[0],
-            },
-            RxFrame {
-                id: u32::from(DRIVE_FEEDBACK_ID),
-                data: &f[2],
-            },
+            rx_frame(JOINT_ENCODER_ID, &f[0]),
+            rx_frame(DRIVE_FEEDBACK_ID, &f[2]),
         ];
         if n < 520 {
-            rx.push(RxFrame {
-                id: u32::from(INSOLE_ID),
-                data: &f[1],
-            });
+            rx.push(rx_frame(INSOLE_ID, &f[1]));
         }
         let mut v = vec![Verdict::Overflow; rx.len()];
         let out = node.cycle(n, &rx, &mut v, 5.0, false);
@@ -703,16 +596,10 @@ fn cycle_allocates_nothing_whatever_the_frames() {
         corrupt[2] ^= 1;
         let frames = [
             g.frames()[0],
-            RxFrame {
-                id: u32::from(INSOLE_ID),
-                data: &corrupt,
-            },
+            rx_frame(INSOLE_ID, &corrupt),
             g.frames()[1],
             g.frames()[2],
-            RxFrame {
-                id: u32::from(JOINT_ENCODER_ID),
-                data: &late,
-            },
+            rx_frame(JOINT_ENCODER_ID, &late),
             RxFrame {
                 id: 0x7FF,
                 data: &junk[..(k % 65)],
@@ -826,20 +713,11 @@ fn a_run_of_lost_samples_degrades_even_when_the_next_good_one_is_stepped_in_its_
         for n in 0..700u64 {
             let f = moving_frames(n);
             let mut rx = vec![
-                RxFrame {
-                    id: u32::from(INSOLE_ID),
-                    data: &f[1],
-                },
-                RxFrame {
-                    id: u32::from(DRIVE_FEEDBACK_ID),
-                    data: &f[2],
-                },
+                rx_frame(INSOLE_ID, &f[1]),
+                rx_frame(DRIVE_FEEDBACK_ID, &f[2]),
             ];
             if !(500..500 + silent).contains(&n) {
-                rx.push(RxFrame {
-                    id: u32::from(JOINT_ENCODER_ID),
-                    data: &f[0],
-                });
+                rx.push(rx_frame(JOINT_ENCODER_ID, &f[0]));
             }
             let mut v = vec![Verdict::Overflow; rx.len()];
             let out = node.cycle(n, &rx, &mut v, 5.0, false);
@@ -859,18 +737,9 @@ fn the_readings_of_a_late_sync_are_late_and_its_sample_does_not_hold_the_others_
     for n in 0..700u64 {
         let f = moving_frames(n);
         let rx = [
-            RxFrame {
-                id: u32::from(JOINT_ENCODER_ID),
-                data: &f[0],
-            },
-            RxFrame {
-                id: u32::from(INSOLE_ID),
-                data: &f[1],
-            },
-            RxFrame {
-                id: u32::from(DRIVE_FEEDBACK_ID),
-                data: &f[2],
-            },
+            rx_frame(JOINT_ENCODER_ID, &f[0]),
+            rx_frame(INSOLE_ID, &f[1]),
+            rx_frame(DRIVE_FEEDBACK_ID, &f[2]),
         ];
         if n == 500 {
             node.sync_late();
