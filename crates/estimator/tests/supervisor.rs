@@ -2,8 +2,8 @@
 //! the default thresholds (`SupervisorConfig::default`, `ShapingConfig::default`) at 1 ms.
 
 use orthosis_estimator::supervisor::{
-    CycleHealth, InputCause, InputHealth, Shaper, ShapingConfig, Supervisor, SupervisorAction,
-    SupervisorConfig, OVERRUN_WINDOW_CYCLES,
+    CycleHealth, InputCause, Shaper, ShapingConfig, Supervisor, SupervisorAction, SupervisorConfig,
+    OVERRUN_WINDOW_CYCLES,
 };
 use orthosis_estimator::wire::{EstimatorState, FaultCode};
 use proptest::prelude::*;
@@ -12,20 +12,7 @@ const DT: f64 = 1e-3;
 const DEG: f64 = core::f64::consts::PI / 180.0;
 
 fn healthy() -> CycleHealth {
-    CycleHealth {
-        encoder: InputHealth::default(),
-        insole: InputHealth::default(),
-        drive: InputHealth::default(),
-        estimate: InputHealth::default(),
-        drive_fault: false,
-        estop: false,
-        re_enable: false,
-        observer_finite: true,
-        divergence: false,
-        overrun: false,
-        started: true,
-        calibrating: false,
-    }
+    CycleHealth::nominal(true)
 }
 
 /// A supervisor that has passed its start-up and assists with the full gain.

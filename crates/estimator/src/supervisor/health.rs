@@ -22,6 +22,12 @@ pub struct InputHealth {
 }
 
 impl InputHealth {
+    /// Every cycle valid so far.
+    pub const OK: Self = Self {
+        bad_cycles: 0,
+        cause: InputCause::Missing,
+    };
+
     /// Records one cycle: valid (`cause` is `None`) or invalid for `cause`.
     pub fn record(&mut self, cause: Option<InputCause>) {
         match cause {
@@ -62,4 +68,25 @@ pub struct CycleHealth {
     pub started: bool,
     /// Seat calibration still running.
     pub calibrating: bool,
+}
+
+impl CycleHealth {
+    /// A cycle with every input valid, no event, the observer finite, no overrun and no seat
+    /// calibration running; `started` says whether the estimator has started.
+    pub const fn nominal(started: bool) -> Self {
+        Self {
+            encoder: InputHealth::OK,
+            insole: InputHealth::OK,
+            drive: InputHealth::OK,
+            estimate: InputHealth::OK,
+            drive_fault: false,
+            estop: false,
+            re_enable: false,
+            observer_finite: true,
+            divergence: false,
+            overrun: false,
+            started,
+            calibrating: false,
+        }
+    }
 }
