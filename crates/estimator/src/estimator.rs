@@ -422,18 +422,9 @@ impl Estimator {
 
     /// Back to the state before the first sample (seat calibration restarts too).
     pub fn reset(&mut self) {
-        for s in self.svf.iter_mut().chain(self.shear_svf.iter_mut()) {
-            s.reset();
-        }
-        self.obs.reset();
-        self.last = Estimates::EMPTY;
-        self.have_insole = false;
-        self.started = false;
-        self.last_time_us = 0;
-        self.previous_time_us = None;
+        self.restart();
         self.calib_sum = Vector2::zeros();
         self.calib_count = 0;
-        self.clear_runs();
         let b = self.cfg.body.values();
         self.seat_angles = Vector2::new(b.phi1_0, b.phi2_0);
         if self.cfg.seat_calibration {
