@@ -48,7 +48,7 @@ SAMPLE_COLUMNS: tuple[str, ...] = (
 )
 VALID_COLUMNS: tuple[str, ...] = ("ankle_valid", "knee_valid", "insole_valid")
 #: Which validity flag covers which sample column.
-_VALID_OF_COLUMN = (0, 1, 2, 2, 2, 2)
+VALID_OF_COLUMN: tuple[int, ...] = (0, 1, 2, 2, 2, 2)
 ESTIMATE_COLUMNS: tuple[str, ...] = (
     "time_s",
     "id_ankle_nm",

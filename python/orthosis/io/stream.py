@@ -49,6 +49,10 @@ from numpy.typing import NDArray
 from orthosis.errors import ConfigError, SampleTimeError, ShapeError
 from orthosis.io.sources import Block, Source
 
+# The sample columns in the core's order and the validity flag that covers each: the recording
+# format's (one definition).
+from orthosis.recording import SAMPLE_COLUMNS, VALID_COLUMNS, VALID_OF_COLUMN
+
 __all__ = [
     "JITTER_FRACTION",
     "SLOW_STREAM_FILL",
@@ -67,17 +71,6 @@ SLOW_STREAM_FILL = 0.6
 #: A slower stream is interpolated across gaps of up to this many of its own intervals.
 SLOW_STREAM_GAP = 1.5
 
-#: The sample columns in the core's order and the validity flag that covers each.
-SAMPLE_COLUMNS: tuple[str, ...] = (
-    "ankle_angle_rad",
-    "knee_flexion_rad",
-    "toe_normal_n",
-    "heel_normal_n",
-    "toe_shear_n",
-    "heel_shear_n",
-)
-VALID_COLUMNS: tuple[str, ...] = ("ankle_valid", "knee_valid", "insole_valid")
-VALID_OF_COLUMN = (0, 1, 2, 2, 2, 2)
 _TIME_SCALES = {"time_s": 1.0, "time_ms": 1e-3, "time_us": 1e-6}
 
 
