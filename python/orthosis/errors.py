@@ -55,3 +55,24 @@ class SampleTimeError(OrthosisError, ValueError):
 
 class PlausibilityError(OrthosisError, ValueError):
     """Input values outside their physical range (angles in degrees, forces in kg, ...)."""
+
+
+def check_finite_fields(
+    section: str, obj: object, names: tuple[str, ...] | None = None, *, zero_ok: bool = False
+) -> None:
+    """Raise :class:`ConfigError` unless each named attribute of ``obj`` is finite and > 0.
+
+    ``names`` defaults to every ``float`` field of the dataclass ``obj``; ``zero_ok`` accepts 0
+    too (>= 0). The message names ``section.name`` and the value, as a settings file spells it.
+    """
+    import dataclasses
+    import math
+
+    if names is None:
+        fields = dataclasses.fields(obj)  # type: ignore[arg-type]
+        names = tuple(f.name for f in fields if f.type in ("float", float))
+    for name in names:
+        value = getattr(obj, name)
+        if not (math.isfinite(value) and (value >= 0.0 if zero_ok else value > 0.0)):
+            bound = ">= 0" if zero_ok else "> 0"
+            raise ConfigError(f"{section}.{name} must be finite and {bound}, got {value}")

@@ -36,7 +36,7 @@ from numpy.typing import ArrayLike, NDArray
 from scipy.signal import butter, sosfiltfilt
 
 from orthosis._core import BodyParams, FootParams, Model
-from orthosis.errors import ConfigError, ShapeError
+from orthosis.errors import ConfigError, ShapeError, check_finite_fields
 
 #: Gravitational acceleration assumed for the insole's foot term (the core's default).
 G = 9.81
@@ -72,17 +72,7 @@ class Smoothing:
     excitation_cutoff_hz: float = 2.0
 
     def __post_init__(self) -> None:
-        for name in (
-            "cutoff_hz",
-            "rate_hz",
-            "edge_s",
-            "gap_margin_s",
-            "rest_rate_rad_s",
-            "excitation_cutoff_hz",
-        ):
-            value = getattr(self, name)
-            if not (math.isfinite(value) and value > 0.0):
-                raise ConfigError(f"smoothing.{name} must be finite and > 0, got {value}")
+        check_finite_fields("smoothing", self)  # every float field
 
 
 @dataclass(frozen=True)

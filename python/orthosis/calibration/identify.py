@@ -54,7 +54,7 @@ from scipy.optimize import least_squares, lsq_linear
 
 from orthosis._core import BodyParams, EstimatorConfig, Model
 from orthosis.calibration.data import CalibrationData
-from orthosis.errors import ConfigError, ParameterError
+from orthosis.errors import ConfigError, ParameterError, check_finite_fields
 
 #: The core's base parameters, in the order of :meth:`orthosis.Model.base_parameters`.
 BASE_PARAMETER_NAMES: tuple[str, ...] = ("a11", "a22", "b", "g1", "g2", "d1", "d2", "w")
@@ -126,18 +126,7 @@ class Prior:
     cop_offset_sigma_m: float = 0.03
 
     def __post_init__(self) -> None:
-        for name in (
-            "mass_rel",
-            "inertia_rel",
-            "length_rel",
-            "seat_rel",
-            "seat_clearance_m",
-            "seat_off_sigma_m",
-            "cop_offset_sigma_m",
-        ):
-            value = getattr(self, name)
-            if not (math.isfinite(value) and value > 0.0):
-                raise ConfigError(f"prior.{name} must be finite and > 0, got {value}")
+        check_finite_fields("prior", self)  # every float field
 
 
 @dataclass(frozen=True)

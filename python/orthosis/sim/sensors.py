@@ -28,7 +28,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from orthosis._core import FootParams
-from orthosis.errors import ConfigError
+from orthosis.errors import ConfigError, check_finite_fields
 from orthosis.sim.plant import PlantRecord
 
 
@@ -91,17 +91,19 @@ class SensorSettings:
     foot_roll_radius_m: float = 0.0
 
     def __post_init__(self) -> None:
-        for name in (
-            "angle_noise_rad",
-            "force_noise_n",
-            "cop_noise_m",
-            "cop_ramp_s",
-            "angle_quantum_rad",
-            "force_quantum_n",
-        ):
-            value = getattr(self, name)
-            if not (math.isfinite(value) and value >= 0.0):
-                raise ConfigError(f"sensors.{name} must be finite and >= 0, got {value}")
+        check_finite_fields(
+            "sensors",
+            self,
+            (
+                "angle_noise_rad",
+                "force_noise_n",
+                "cop_noise_m",
+                "cop_ramp_s",
+                "angle_quantum_rad",
+                "force_quantum_n",
+            ),
+            zero_ok=True,
+        )
         for name in ("cop_offset_m", "cop_offset_time_s"):
             if not math.isfinite(getattr(self, name)):
                 raise ConfigError(f"sensors.{name} must be finite")
