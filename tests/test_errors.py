@@ -189,13 +189,15 @@ def test_svf_wrong_shape() -> None:
         # A negative count is as impossible as zero; it must not escape as a bare builtin error
         # (e.g. the OverflowError of an unsigned conversion) outside the OrthosisError tree.
         (dict(seat_calibration=True, calibration_samples=-1), "calibration_samples"),
+        # A covariance density must be positive (S is inverted in the gain) and finite.
+        (dict(process_noise=-np.ones(6)), "process_noise"),
+        (dict(measurement_noise=np.array([100.0, 0.0])), "measurement_noise"),
+        (dict(measurement_noise=np.array([100.0, math.nan])), "measurement_noise"),
     ],
 )
 def test_estimator_config_rejects_bad_values(kwargs: dict[str, Any], word: str) -> None:
     # A number outside its range is a ParameterError (an unknown option name a ConfigError).
-    with pytest.raises(orthosis.ParameterError) as info:
-        orthosis.EstimatorConfig(**kwargs)
-    _check(info, ValueError, word)
+    _config_rejects(kwargs, orthosis.ParameterError, word)
 
 
 @pytest.mark.parametrize(
@@ -206,22 +208,11 @@ def test_estimator_config_rejects_bad_values(kwargs: dict[str, Any], word: str) 
     ],
 )
 def test_estimator_config_noise_shapes(kwargs: dict[str, Any], word: str) -> None:
-    with pytest.raises(orthosis.ShapeError) as info:
-        orthosis.EstimatorConfig(**kwargs)
-    _check(info, ValueError, word)
+    _config_rejects(kwargs, orthosis.ShapeError, word)
 
 
-@pytest.mark.parametrize(
-    ("kwargs", "word"),
-    [
-        (dict(process_noise=-np.ones(6)), "process_noise"),
-        (dict(measurement_noise=np.array([100.0, 0.0])), "measurement_noise"),
-        (dict(measurement_noise=np.array([100.0, math.nan])), "measurement_noise"),
-    ],
-)
-def test_estimator_config_noise_values(kwargs: dict[str, Any], word: str) -> None:
-    # A covariance density must be positive (S is inverted in the gain) and finite.
-    with pytest.raises(orthosis.ParameterError) as info:
+def _config_rejects(kwargs: dict[str, Any], error: type[Exception], word: str) -> None:
+    with pytest.raises(error) as info:
         orthosis.EstimatorConfig(**kwargs)
     _check(info, ValueError, word)
 
