@@ -184,15 +184,7 @@ class PlantNode:
     def send_sensors(self, n: int) -> int:
         """Prepare and transmit cycle `n`'s frames (:meth:`prepare`, :meth:`transmit`).
 
-        Parameters
-        ----------
-        n : int
-            Cycle index.
-
-        Returns
-        -------
-        int
-            :func:`time.perf_counter_ns` when the last sensor frame's ``send()`` returned.
+        Returns :func:`time.perf_counter_ns` when the last sensor frame's ``send()`` returned.
         """
         self.prepare(n)
         return self.transmit()
@@ -201,19 +193,8 @@ class PlantNode:
         """Receive what the node sent (the drive takes the commands).
 
         With a timeout, waits up to it for the first command, then takes whatever else is
-        queued without waiting.
-
-        Parameters
-        ----------
-        t_us : int
-            Current time, us (the drive's watchdog clock).
-        timeout_s : float
-            Longest wait for a command, s.
-
-        Returns
-        -------
-        int
-            Valid commands taken.
+        queued without waiting. ``t_us`` and ``timeout_s`` are those of :meth:`take_sync` (the
+        wait is for any command); returns the number of valid commands taken.
         """
         taken = 0
         wait = timeout_s

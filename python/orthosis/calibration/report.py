@@ -162,17 +162,8 @@ def _scales(ident: Identification, n_rec: int) -> NDArray[np.float64]:
 def jacobian(ident: Identification) -> tuple[NDArray[np.float64], tuple[str, ...]]:
     """Compute the weighted rows' Jacobian in the report's coordinates, scaled to magnitudes.
 
-    Parameters
-    ----------
-    ident : Identification
-        An identification.
-
-    Returns
-    -------
-    jac : ndarray
-        ``(rows, parameters)``.
-    names : tuple of str
-        Column names (:data:`REPORT_PARAMETERS`, then ``cop_offset[k]``).
+    Returns ``(jac, names)``: the Jacobian of ``ident``'s rows, ``(rows, parameters)``, and its
+    column names (:data:`REPORT_PARAMETERS`, then ``cop_offset[k]``).
     """
     opt = ident.options
     c_v, c_h, h_so = ident.seat_law

@@ -64,18 +64,7 @@ class SubjectError(ConfigError):
 
 
 def sha256(path: Path) -> str:
-    """Return the SHA-256 of a file, hex.
-
-    Parameters
-    ----------
-    path : pathlib.Path
-        The file.
-
-    Returns
-    -------
-    str
-        64 hex digits.
-    """
+    """Return the SHA-256 of the file ``path``: 64 hex digits."""
     h = hashlib.sha256()
     with Path(path).open("rb") as fh:
         for block in iter(lambda: fh.read(1 << 20), b""):

@@ -35,17 +35,10 @@ _OURS = ("ankle_angle_deg", "ankle_angle_rad", "knee_flexion_deg", "knee_flexion
 
 
 def read_c3d(path: Path) -> Source:
-    """Read a C3D file into one block at the analog rate.
+    """Read the C3D file ``path`` into one block at the analog rate.
 
-    Parameters
-    ----------
-    path : pathlib.Path
-        The file.
-
-    Returns
-    -------
-    Source
-        Its columns (``time_s``, the angles from the points, the analog channels).
+    Returns a :class:`Source` of its columns (``time_s``, the angles from the points, the analog
+    channels).
     """
     import ezc3d
 

@@ -87,18 +87,7 @@ class ComputedTorqueController:
     ) -> NDArray[np.float64]:
         """Joint torques ``u = [M_A, M_K]`` in N m (``M_K > 0`` extends the knee).
 
-        Parameters
-        ----------
-        t_s : float
-            Time in s.
-        q : ndarray
-            Angles ``[phi1, phi2]`` in rad.
-        qd : ndarray
-            Rates in rad/s.
-
-        Returns
-        -------
-        ndarray
-            ``[M_A, M_K]`` in N m: the inverse dynamics (20) of the commanded acceleration.
+        The arguments are those of :meth:`commanded_acceleration`; the torques are the inverse
+        dynamics (20) of the commanded acceleration.
         """
         return self.model.inverse(q, qd, self.commanded_acceleration(t_s, q, qd))

@@ -110,15 +110,7 @@ def standing_normal_force_n(truth: PlantRecord) -> float:
 def plant_key(scenario: Scenario) -> str:
     """Identify the scenario's plant: scenarios with equal keys simulate the same truth.
 
-    Parameters
-    ----------
-    scenario : Scenario
-        The scenario.
-
-    Returns
-    -------
-    str
-        A canonical text of the plant, controller and foot settings.
+    The key is a canonical text of the scenario's plant, controller and foot settings.
     """
     t = scenario.table
     return json.dumps([t["plant"], t["controller"], t["foot"]], sort_keys=True)
