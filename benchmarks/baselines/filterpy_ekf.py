@@ -17,7 +17,7 @@ from baselines.numpy_ekf import (
     PAPER_MEASUREMENT_NOISE,
     PAPER_PROCESS_NOISE,
     H,
-    steady_state_covariance,
+    discrete_noise,
 )
 
 
@@ -48,18 +48,8 @@ class _LegEkf(ExtendedKalmanFilter):  # type: ignore[misc]
 class FilterpyEkf:
     """The EKF of the OBS estimator on ``filterpy.kalman.ExtendedKalmanFilter``.
 
-    Parameters
-    ----------
-    model : LegModel
-        The estimator's own model.
-    dt : float
-        Fixed step in s.
-    process_noise : sequence of float
-        Continuous ``Q`` (diagonal).
-    measurement_noise : sequence of float
-        Continuous ``S`` (diagonal) of ``[phi1, phi2]`` in rad^2 s.
-    initial_covariance : ndarray, shape (6, 6), optional
-        ``P0``; the DARE's steady state at the seated pose by default.
+    The parameters (``model``, ``dt``, ``process_noise``, ``measurement_noise``,
+    ``initial_covariance``) are those of :class:`baselines.numpy_ekf.NumpyEkf`.
     """
 
     def __init__(
@@ -71,12 +61,8 @@ class FilterpyEkf:
         initial_covariance: Array | None = None,
     ) -> None:
         self.ekf = _LegEkf(model, dt)
-        self.ekf.Q = np.diag(process_noise) * dt
-        self.ekf.R = np.diag(measurement_noise) / dt
-        self.p0 = (
-            steady_state_covariance(model, self.ekf.Q, self.ekf.R, dt)
-            if initial_covariance is None
-            else np.array(initial_covariance, dtype=np.float64)
+        self.ekf.Q, self.ekf.R, self.p0 = discrete_noise(
+            model, dt, process_noise, measurement_noise, initial_covariance
         )
         self.ekf.P = self.p0.copy()
 
@@ -91,35 +77,14 @@ class FilterpyEkf:
         return np.asarray(self.ekf.P, dtype=np.float64)
 
     def start(self, ankle_angle: float, knee_flexion: float, u_tilde: Array) -> None:
-        """Start at ``x0 = [q, 0, 0, 0, 0]`` with ``P0`` on the first sample.
-
-        Parameters
-        ----------
-        ankle_angle, knee_flexion : float
-            The first encoder readings in rad.
-        u_tilde : ndarray, shape (2,)
-            The first GRF torques in N m.
-        """
+        """Start at ``x0 = [q, 0, 0, 0, 0]`` with ``P0`` (arguments as :meth:`NumpyEkf.start`)."""
         x0 = [ankle_angle, ankle_angle - knee_flexion, 0.0, 0.0, 0.0, 0.0]
         self.ekf.x = np.array(x0).reshape(6, 1)
         self.ekf.P = self.p0.copy()
         self.ekf.u_prev = np.asarray(u_tilde, dtype=np.float64)
 
     def step(self, u_tilde: Array, ankle_angle: float, knee_flexion: float) -> Array:
-        """One predict-update cycle; returns ``u^ = u~ - z^`` in N m.
-
-        Parameters
-        ----------
-        u_tilde : ndarray, shape (2,)
-            This sample's GRF torques in N m.
-        ankle_angle, knee_flexion : float
-            This sample's encoder readings in rad.
-
-        Returns
-        -------
-        ndarray, shape (2,)
-            The torque estimate ``[M_A, M_K]`` in N m.
-        """
+        """One predict-update cycle (as :meth:`NumpyEkf.step`); returns ``u^ = u~ - z^``, N m."""
         ekf = self.ekf
         u1 = np.asarray(u_tilde, dtype=np.float64)
         ekf.F = np.eye(6) + ekf.model.jacobian(ekf.x[:, 0], ekf.u_prev) * ekf.dt

@@ -55,6 +55,27 @@ def steady_state_covariance(
     return np.asarray(0.5 * (post + post.T), dtype=np.float64)
 
 
+def discrete_noise(
+    model: LegModel,
+    dt: float,
+    process_noise: tuple[float, ...],
+    measurement_noise: tuple[float, ...],
+    initial_covariance: Array | None,
+) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+    """Discretize the noise densities and choose ``P0`` for both baselines (constructor args).
+
+    ``P0`` is ``initial_covariance`` or, by default, :func:`steady_state_covariance`.
+    """
+    q_d = np.diag(process_noise) * dt
+    r_d = np.diag(measurement_noise) / dt
+    p0 = (
+        steady_state_covariance(model, q_d, r_d, dt)
+        if initial_covariance is None
+        else np.array(initial_covariance, dtype=np.float64)
+    )
+    return q_d, r_d, p0
+
+
 class NumpyEkf:
     """The EKF of the OBS estimator in plain numpy.
 
@@ -82,12 +103,8 @@ class NumpyEkf:
     ) -> None:
         self.model = model
         self.dt = dt
-        self.q_d = np.diag(process_noise) * dt
-        self.r_d = np.diag(measurement_noise) / dt
-        self.p0 = (
-            steady_state_covariance(model, self.q_d, self.r_d, dt)
-            if initial_covariance is None
-            else np.array(initial_covariance, dtype=np.float64)
+        self.q_d, self.r_d, self.p0 = discrete_noise(
+            model, dt, process_noise, measurement_noise, initial_covariance
         )
         self.x = np.zeros(6)
         self.p = self.p0.copy()
