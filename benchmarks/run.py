@@ -36,14 +36,7 @@ from typing import Any
 
 import numpy as np
 
-from callgrind import (
-    BENCH_BIN,
-    STEPS,
-    CallgrindError,
-    build_harness,
-    count_instructions,
-    valgrind_version,
-)
+import callgrind
 from gate import TARGET_STEPS, cpu_model
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -58,15 +51,7 @@ CI = os.environ.get("CI", "") in ("true", "1", "yes")
 def summary(values: Any) -> dict[str, float]:
     """Nearest-rank order statistics ``{"min","p50","p99","p999","max"}`` (and ``mean``).
 
-    Parameters
-    ----------
-    values : array_like
-        The sample.
-
-    Returns
-    -------
-    dict of str to float
-        The statistics, in the sample's unit.
+    Of the sample ``values`` (array_like), in its unit.
     """
     v = np.sort(np.asarray(values, dtype=np.float64))
     n = len(v)
@@ -138,7 +123,7 @@ def can_use_fifo() -> bool:
 def rust_timing(steps: int, warmup: int, fifo: bool, out: Path) -> dict[str, Any]:
     """Run the harness's ``time`` command; return its JSON report."""
     cmd = [
-        str(BENCH_BIN),
+        str(callgrind.BENCH_BIN),
         "time",
         "--steps",
         str(steps),
@@ -720,8 +705,8 @@ def main(argv: list[str] | None = None) -> int:
     print(
         f"== orthosis benchmarks on {env['cpu']} ({env['cpus']} cpus), load {env['load_average']}"
     )
-    valgrind_version()
-    build_harness(locked=CI)
+    callgrind.valgrind_version()
+    callgrind.build_harness(locked=CI)
     work = ROOT / "target" / "bench"
     work.mkdir(parents=True, exist_ok=True)
 
@@ -745,9 +730,9 @@ def main(argv: list[str] | None = None) -> int:
     instructions: dict[str, float] = {}
     for target in ("bundle", "ekf", "svf_id", "grf", "node_cycle", "node_catchup"):
         try:
-            steps = TARGET_STEPS.get(target, STEPS)
-            instructions[target] = count_instructions(target, steps=steps).per_step
-        except CallgrindError as e:
+            steps = TARGET_STEPS.get(target, callgrind.STEPS)
+            instructions[target] = callgrind.count_instructions(target, steps=steps).per_step
+        except callgrind.CallgrindError as e:
             print(f"callgrind: {e}", file=sys.stderr)
             return 1
         print(f"instructions per step, {target}: {instructions[target]:.1f}", flush=True)
