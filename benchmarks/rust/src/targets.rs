@@ -327,21 +327,7 @@ impl NodeUnit {
     /// One more cycle `k`, untimed, with its whole output (a check that the node assists
     /// normally on the benchmark's input: every frame accepted, no fault).
     pub fn cycle_output(&mut self, k: usize) -> orthosis_estimator::node::CycleOutput {
-        let [enc, ins, drive] = &self.frames[k % self.frames.len()];
-        let rx = [
-            RxFrame {
-                id: u32::from(JointEncoder::ID),
-                data: enc,
-            },
-            RxFrame {
-                id: u32::from(Insole::ID),
-                data: ins,
-            },
-            RxFrame {
-                id: u32::from(DriveFeedback::ID),
-                data: drive,
-            },
-        ];
+        let rx = sample_rx(&self.frames[k % self.frames.len()]);
         self.node
             .cycle(k as u64, &rx, &mut self.verdicts, 50.0, false)
     }
@@ -362,27 +348,33 @@ impl Unit for NodeUnit {
     #[inline(always)]
     fn run(&mut self, k: &usize) -> f64 {
         let k = *black_box(k);
-        let [enc, ins, drive] = &self.frames[k % self.frames.len()];
-        let rx = [
-            RxFrame {
-                id: u32::from(JointEncoder::ID),
-                data: enc,
-            },
-            RxFrame {
-                id: u32::from(Insole::ID),
-                data: ins,
-            },
-            RxFrame {
-                id: u32::from(DriveFeedback::ID),
-                data: drive,
-            },
-        ];
+        let rx = sample_rx(&self.frames[k % self.frames.len()]);
         let out = black_box(
             self.node
                 .cycle(k as u64, &rx, &mut self.verdicts, 50.0, false),
         );
         out.command_nm
     }
+}
+
+/// A received frame with a contract ID.
+#[inline(always)]
+fn contract_rx(id: u16, data: &[u8]) -> RxFrame<'_> {
+    RxFrame {
+        id: u32::from(id),
+        data,
+    }
+}
+
+/// The three frames of one sample (encoder, insole, drive) as the node receives them.
+#[inline(always)]
+fn sample_rx(frames: &[[u8; FRAME_LEN]; 3]) -> [RxFrame<'_>; 3] {
+    let [enc, ins, drive] = frames;
+    [
+        contract_rx(JointEncoder::ID, enc),
+        contract_rx(Insole::ID, ins),
+        contract_rx(DriveFeedback::ID, drive),
+    ]
 }
 
 /// The node's worst cycle: the delay horizon at its largest
@@ -440,22 +432,13 @@ impl Unit for NodeCatchUpUnit {
         for j in 0..Self::GROUP {
             let c = first + j;
             let drive = &self.frames[c % period][2];
-            let mut rx = [RxFrame {
-                id: u32::from(DriveFeedback::ID),
-                data: drive,
-            }; 19];
+            let mut rx = [contract_rx(DriveFeedback::ID, drive); 19];
             let mut n = 1;
             if j + 1 == Self::GROUP {
                 for s in first..=c {
                     let [enc, ins, _] = &self.frames[s % period];
-                    rx[n] = RxFrame {
-                        id: u32::from(JointEncoder::ID),
-                        data: enc,
-                    };
-                    rx[n + 1] = RxFrame {
-                        id: u32::from(Insole::ID),
-                        data: ins,
-                    };
+                    rx[n] = contract_rx(JointEncoder::ID, enc);
+                    rx[n + 1] = contract_rx(Insole::ID, ins);
                     n += 2;
                 }
             }
