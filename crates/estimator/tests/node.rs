@@ -410,11 +410,11 @@ fn silence_degrades_and_stops_h_cycles_later_than_at_h_0() {
 #[test]
 fn a_delay_that_grows_past_the_horizon_is_a_fault_once_it_leaves_it() {
     let h = u64::from(NodeConfig::default().delay_horizon_cycles);
-    // the encoder delay grows by one cycle every 100 cycles from cycle 300 on
-    let delay = |n: u64| n.saturating_sub(300) / 100;
+    // the encoder delay grows by 1 ms per second (one cycle every 1000 cycles) from cycle 300 on
+    let delay = |n: u64| n.saturating_sub(300) / 1000;
     let mut node = Node::new(moving_config()).unwrap();
     let mut stop = None;
-    for n in 0..2000u64 {
+    for n in 0..7000u64 {
         let mut frames = vec![];
         let f = moving_frames(n);
         frames.push((INSOLE_ID, f[1]));
@@ -446,8 +446,8 @@ fn a_delay_that_grows_past_the_horizon_is_a_fault_once_it_leaves_it() {
             stop = Some((n, out.fault));
         }
     }
-    // the delay reaches h + 1 for the samples from 300 + 100 (h + 1) on: they are LATE
-    let first_late = 300 + 100 * (h + 1);
+    // the delay reaches h + 1 for the samples from 300 + 1000 (h + 1) on: they are LATE
+    let first_late = 300 + 1000 * (h + 1);
     let stop_after = u64::from(NodeConfig::default().supervisor.safe_stop_after);
     assert_eq!(
         stop,
@@ -626,6 +626,56 @@ fn cycle_allocates_nothing_whatever_the_frames() {
     let b = std::hint::black_box(Box::new([0u8; 32]));
     assert_eq!(allocations() - before, 1);
     drop(b);
+}
+
+#[test]
+fn the_sample_time_paths_allocate_nothing() {
+    // Waiting for late readings, a catch-up of H + 1 samples in one cycle, samples leaving the
+    // horizon without a reading, a late SYNC: no allocation in any of them.
+    let h = u64::from(NodeConfig::default().delay_horizon_cycles);
+    let mut node = Node::new(moving_config()).unwrap();
+    let data: Vec<[[u8; FRAME_LEN]; 3]> = (0..700).map(moving_frames).collect();
+    for n in 0..300u64 {
+        let d = &data[n as usize];
+        let rx = [
+            rx_frame(JOINT_ENCODER_ID, &d[0]),
+            rx_frame(INSOLE_ID, &d[1]),
+            rx_frame(DRIVE_FEEDBACK_ID, &d[2]),
+        ];
+        node.cycle(n, &rx, &mut [Verdict::Overflow; 3], 5.0, false);
+    }
+    let mut v = [Verdict::Overflow; 32];
+    let before = allocations();
+    let mut most = 0;
+    for n in 300..600u64 {
+        let mut rx = [rx_frame(DRIVE_FEEDBACK_ID, &data[n as usize][2]); 32];
+        let mut k = 1;
+        let first = if (400..400 + h).contains(&n) {
+            None // the readings wait
+        } else if n == 400 + h {
+            Some(400) // all of them at once: a catch-up of h + 1 samples
+        } else if (500..510).contains(&n) {
+            None // silence: the samples leave the horizon without readings
+        } else {
+            Some(n)
+        };
+        if let Some(first) = first {
+            for s in first..=n {
+                let d = &data[s as usize];
+                rx[k] = rx_frame(JOINT_ENCODER_ID, &d[0]);
+                rx[k + 1] = rx_frame(INSOLE_ID, &d[1]);
+                k += 2;
+            }
+        }
+        if n == 550 {
+            node.sync_late();
+        }
+        let out = node.cycle(n, &rx[..k], &mut v[..k], 5.0, false);
+        most = most.max(out.samples_stepped);
+    }
+    assert_eq!(allocations() - before, 0, "the sample-time paths allocated");
+    assert_eq!(u64::from(most), h + 1);
+    assert!(node.sample_counts().lost >= 10);
 }
 
 fn contract_id() -> impl Strategy<Value = u32> {
