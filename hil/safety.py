@@ -11,6 +11,15 @@ and ``tests/test_supervisor.py`` checks that the page is what :func:`render` giv
 Cycle ``n`` is at ``t_n = n * 1 ms``; a fault "at cycle k" affects the frames of cycle k. A
 reaction time of ``m`` cycles means the state changed in the result of cycle ``k + m - 1``
 (the first faulty cycle counts as the first millisecond).
+
+Sample time (issue 11): the node is the bus's time master, every reading goes into the sample
+whose SYNC it echoes, and each sample is stepped once, in sample order, when all its readings are
+in or when it leaves the delay horizon ``H`` (``delay_horizon_cycles``). The supervisor counts bad
+samples as they are stepped, so a reading that never comes is counted ``H`` cycles after its SYNC
+and the ladder reacts ``H`` ms later than at arrival time. The estimate figures compare the node's
+estimate of each *sample* with the clean run's estimate of the same sample (whatever the cycle it
+was stepped in): a delay costs latency, which these differences leave out and the estimate age
+and the held command show.
 """
 
 from __future__ import annotations
@@ -21,11 +30,22 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from numpy.typing import NDArray
 
 import orthosis
 from hil.rig import Record, lockstep, lockstep_record
 
-__all__ = ["FIGURE_FAULTS", "MID_RISE", "SEATED", "STANDING", "figures", "main", "render"]
+__all__ = [
+    "FIGURE_FAULTS",
+    "FIGURE_OPTIONS",
+    "MID_RISE",
+    "SEATED",
+    "STANDING",
+    "figures",
+    "largest_horizon",
+    "main",
+    "render",
+]
 
 #: Cycle period, s.
 DT_S = 1e-3
@@ -38,17 +58,26 @@ SEATED = 450
 STANDING = 2500
 
 #: The faults of the reaction figures, as ``--fault`` specs: figure name -> (start cycle, specs).
-#: A stuck counter keeps the counter of the last good frame (0.999 s), so the first repeated
-#: frame is the one of 1.0 s; the overrun makes the calls from 0.999 s slow, since the node
-#: reports a call's duration to the core in the cycle after it (the first report at 1.0 s).
+#: The overrun makes the calls from 0.999 s slow, since the node reports a call's duration to the
+#: core in the cycle after it (the first report at 1.0 s). A stuck alive counter keeps the counter
+#: of the frame of 0.999 s.
 FIGURE_FAULTS: dict[str, tuple[int, tuple[str, ...]]] = {
     "insole_silence_mid_rise": (MID_RISE, ("silence:insole@1s",)),
     "encoder_silence_mid_rise": (MID_RISE, ("silence:encoder@1s",)),
     "drive_silence_mid_rise": (MID_RISE, ("silence:drive@1s",)),
+    "insole_silence_mid_rise_h8": (MID_RISE, ("silence:insole@1s",)),
+    "encoder_silence_mid_rise_h8": (MID_RISE, ("silence:encoder@1s",)),
     "insole_silence_seated": (SEATED, ("silence:insole@450ms",)),
     "insole_silence_standing": (STANDING, ("silence:insole@2.5s",)),
-    "encoder_stuck_counter": (MID_RISE, ("freeze:encoder@999ms",)),
     "encoder_delay_2ms": (MID_RISE, ("delay=2ms:encoder@1s",)),
+    "all_delay_3ms_burst": (1100, ("delay=3ms:all@1.1s+10ms",)),
+    "encoder_constant_latency_2ms": (0, ("delay=2ms:encoder@0s",)),
+    "reorder_5_percent": (0, ("reorder:0.05",)),
+    "encoder_delay_10ms": (MID_RISE, ("delay=10ms:encoder@1s",)),
+    "encoder_delay_10ms_h8": (MID_RISE, ("delay=10ms:encoder@1s",)),
+    "encoder_repeated": (MID_RISE, ("repeat:encoder@1s",)),
+    "drive_delay_9ms": (MID_RISE, ("delay=9ms:drive@1s",)),
+    "encoder_stuck_counter": (MID_RISE, ("freeze:encoder@999ms",)),
     "insole_corrupt_all": (MID_RISE, ("corrupt:insole@1s",)),
     "insole_fault_flag": (MID_RISE, ("set=InsoleFault=1:insole@1s",)),
     "insole_implausible": (
@@ -68,44 +97,182 @@ FIGURE_FAULTS: dict[str, tuple[int, tuple[str, ...]]] = {
     "loss_and_corruption": (0, ("drop:0.05", "corrupt:0.01")),
 }
 
+#: The node settings of a figure that are not the defaults (:class:`orthosis.NodeConfig`
+#: keywords; ``RigConfig(node_options=...)`` in :func:`hil.runner.run`). The ``_h8`` figures run
+#: at the largest delay horizon (:func:`largest_horizon`, checked by :func:`figures`).
+FIGURE_OPTIONS: dict[str, tuple[tuple[str, Any], ...]] = {
+    "insole_silence_mid_rise_h8": (("delay_horizon_cycles", 8),),
+    "encoder_silence_mid_rise_h8": (("delay_horizon_cycles", 8),),
+    "encoder_delay_10ms_h8": (("delay_horizon_cycles", 8),),
+}
+
+#: The figures of a delay, a reordering or a repetition that the node absorbs: measured for what
+#: they cost (:func:`latency_effect`), not for a reaction.
+LATENCY_FIGURES: frozenset[str] = frozenset(
+    {
+        "encoder_delay_2ms",
+        "all_delay_3ms_burst",
+        "encoder_constant_latency_2ms",
+        "reorder_5_percent",
+        "encoder_repeated",
+        "encoder_stuck_counter",
+    }
+)
+
 #: Every core call but the overrun's costs this much simulated time, us (well within budget).
 CALL_COST_US = 5.0
 
 
-def reaction(specs: tuple[str, ...], start: int, cycles: int = 700) -> dict[str, Any]:
+def largest_horizon() -> int:
+    """Return the largest ``delay_horizon_cycles`` :class:`orthosis.NodeConfig` accepts (8)."""
+    h = int(orthosis.NodeConfig().delay_horizon_cycles)
+    while h < 255:
+        try:
+            orthosis.NodeConfig(delay_horizon_cycles=h + 1)
+        except orthosis.ParameterError:
+            return h
+        h += 1
+    return h
+
+
+def _options(name: str) -> dict[str, Any]:
+    return dict(FIGURE_OPTIONS.get(name, ()))
+
+
+def _by_sample(rec: Record) -> dict[int, tuple[float, float, float]]:
+    """Return the node's (ID, GRF, OBS) knee torque of each sample it stepped, by sample."""
+    return {int(row[0]): tuple(row[3]) for row in rec.history.stepped}
+
+
+def sample_differences(faulty: Record, clean: Record) -> NDArray[np.float64]:
+    """``|faulty - clean|`` of ID, GRF and OBS per sample both runs stepped, shape (N, 3), N m."""
+    a, b = _by_sample(faulty), _by_sample(clean)
+    common = sorted(set(a) & set(b))
+    if not common:
+        return np.zeros((0, 3))
+    return np.abs(np.array([a[s] for s in common]) - np.array([b[s] for s in common]))
+
+
+def reaction(
+    specs: tuple[str, ...], start: int, cycles: int = 700, **options: Any
+) -> dict[str, Any]:
     """Run until ``start + cycles`` with the faults `specs` and time the reaction.
 
-    The first cycles of each state, and when the command reached zero.
+    The first cycles of each state, when the command reached zero, and how it held before.
+
+    Parameters
+    ----------
+    specs : tuple of str
+        ``--fault`` specs.
+    start : int
+        The first faulty cycle.
+    cycles : int
+        Cycles run after `start`.
+    **options
+        :class:`orthosis.NodeConfig` keywords (``delay_horizon_cycles``).
 
     Returns
     -------
     dict
         ``degraded_ms``, ``safe_stop_ms`` (reaction times, ms, counting the first faulty cycle
         as 1 ms; None if never), ``fault``, ``command_at_stop_nm``, ``zero_ms`` (from the safe
-        stop to the command being exactly zero, ms), ``max_step_nm`` (largest per-cycle change).
+        stop to the command being exactly zero, ms), ``max_step_nm`` (largest per-cycle change),
+        ``held_ms`` (the first cycle from `start` whose command holds, ms; None if none),
+        ``held_to_stop`` (the command held in every cycle from then to the safe stop) and
+        ``hold_growth_nm`` (the largest increase of ``|command|`` from the cycle before
+        `start` to the safe stop: <= 0 when the held command never grows).
     """
-    rec = lockstep_record(*specs, cycles=start + cycles, call_cost_us=CALL_COST_US)
+    rec = lockstep_record(*specs, cycles=start + cycles, call_cost_us=CALL_COST_US, **options)
+    return _reaction_of(rec, start)
+
+
+def _reaction_of(rec: Record, start: int) -> dict[str, Any]:
+    """Return the :func:`reaction` figures of a run whose fault starts at cycle `start`."""
     deg = rec.first("state", "DEGRADED", start)
     stop = rec.first("state", "SAFE_STOP", start)
+    c = rec.array("command_nm")
+    held = np.asarray(rec.held, dtype=bool)
+    first_held = next((n for n in range(start, len(held)) if held[n]), None)
+    end = len(c) if stop is None else stop + 1
     out: dict[str, Any] = {
         "degraded_ms": None if deg is None else deg - start + 1,
         "safe_stop_ms": None if stop is None else stop - start + 1,
         "fault": None if stop is None else rec.fault[stop],
         "command_at_stop_nm": None,
         "zero_ms": None,
-        "max_step_nm": float(np.abs(np.diff(rec.array("command_nm"))).max()),
+        "max_step_nm": float(np.abs(np.diff(c)).max()),
+        "recovered_ms": (
+            None
+            if deg is None or stop is not None
+            else next(
+                (n - start + 1 for n in range(deg, len(rec.state)) if rec.state[n] == "ASSIST"),
+                None,
+            )
+        ),
+        "held_ms": None if first_held is None else first_held - start + 1,
+        "held_to_stop": bool(
+            first_held is not None and stop is not None and held[first_held:stop].all()
+        ),
+        "hold_growth_nm": float(np.diff(np.abs(c[max(start - 1, 0) : end])).max()),
     }
     if stop is not None:
-        c = rec.array("command_nm")
         out["command_at_stop_nm"] = float(c[stop - 1])
         zero = np.nonzero(c[stop:] == 0.0)[0]
         out["zero_ms"] = None if zero.size == 0 else int(zero[0]) + 1
     return out
 
 
-def clean_run(cycles: int | None = None, seed: int | None = None) -> Record:
+def latency_effect(specs: tuple[str, ...], start: int, **options: Any) -> dict[str, Any]:
+    """Measure what a delay, a reordering or a repetition the node absorbs costs (whole run).
+
+    Returns
+    -------
+    dict
+        The :func:`reaction` keys, and ``max_sample_difference_nm`` (the largest difference of
+        ID, GRF or OBS against the clean run's estimate of the same sample, N m),
+        ``samples_compared``, ``estimate_age_max`` (cycles, from `start` on), ``held_extra``
+        (cycles the command held that it did not hold in the clean run), ``late`` (readings
+        rejected as LATE), ``lost`` (samples stepped without a reading), ``rejected`` (frames
+        with any verdict but ACCEPTED) and ``states`` (those seen from `start` on).
+    """
+    rec = lockstep_record(*specs, call_cost_us=CALL_COST_US, **options)
+    out = _reaction_of(rec, start)
+    clean = clean_run(**options)
+    d = sample_differences(rec, clean)
+    age = np.asarray(rec.age[start:], dtype=np.int64)
+    held = np.asarray(rec.held, dtype=bool) & ~np.asarray(clean.held, dtype=bool)
+    verdicts = orthosis.NodeCore.VERDICTS
+    out.update(
+        {
+            "max_sample_difference_nm": float(d.max()) if d.size else 0.0,
+            "samples_compared": int(d.shape[0]),
+            "estimate_age_max": int(age.max()) if age.size else 0,
+            "held_extra": int(held[start:].sum()),
+            "late": sum(verdicts[v] == "LATE" for vs in rec.verdicts for v in vs),
+            "lost": sum(not row[1] for row in rec.history.stepped),
+            "rejected": sum(v != 0 for vs in rec.verdicts for v in vs),
+            "rejected_by_verdict": {
+                name: n for name, n in rec_counts(rec).items() if name != "ACCEPTED" and n > 0
+            },
+            "states": sorted(set(rec.state[start:])),
+        }
+    )
+    return out
+
+
+def rec_counts(rec: Record) -> dict[str, int]:
+    """Count the verdicts of every frame the core was given in a run, by name."""
+    names = orthosis.NodeCore.VERDICTS
+    out = dict.fromkeys(names, 0)
+    for vs in rec.verdicts:
+        for v in vs:
+            out[names[v]] += 1
+    return out
+
+
+def clean_run(cycles: int | None = None, seed: int | None = None, **options: Any) -> Record:
     """Run cop-step without a fault (to the end, or `cycles` cycles)."""
-    return lockstep_record(cycles=cycles, seed=seed, call_cost_us=CALL_COST_US)
+    return lockstep_record(cycles=cycles, seed=seed, call_cost_us=CALL_COST_US, **options)
 
 
 def loss_and_corruption(
@@ -123,24 +290,34 @@ def loss_and_corruption(
     -------
     dict
         ``states`` seen, ``safe_stop`` (bool), RMS and largest differences of ID, GRF, OBS
-        against the clean run (N m), the frames sent, received and rejected.
+        against the clean run's estimate of the same sample (N m), the frames sent, received
+        and rejected, ``samples_lost`` (stepped with a reading missing), ``held_share`` (of the
+        cycles from the start of the assist, those whose command held: each missing reading
+        holds it while its sample waits out the horizon) and ``command_max_nm`` (the largest
+        difference of the command to the clean run's in the same cycle).
     """
     clean = clean_run(seed=seed)
     with lockstep(
         f"drop:{drop:g}", f"corrupt:{corrupt:g}", seed=seed, call_cost_us=CALL_COST_US
     ) as rig:
         faulty = rig.run()
+    assist = faulty.first("state", "ASSIST") or 0
     out: dict[str, Any] = {
         "states": sorted(set(faulty.state)),
         "safe_stop": "SAFE_STOP" in faulty.state,
         "frames_sent": rig.plant_node.sent,
         "frames_received": faulty.frames_in,
         "frames_rejected": int(sum(v != 0 for vs in faulty.verdicts for v in vs)),
+        "samples_lost": int(sum(not row[1] for row in faulty.history.stepped)),
+        "held_share": float(np.mean(np.asarray(faulty.held[assist:], dtype=bool))),
+        "command_max_nm": float(
+            np.abs(faulty.array("command_nm") - clean.array("command_nm")).max()
+        ),
     }
-    for name in ("id_nm", "grf_nm", "obs_nm"):
-        d = faulty.array(name) - clean.array(name)
-        out[f"{name[:-3]}_rms_nm"] = float(np.sqrt(np.mean(d**2)))
-        out[f"{name[:-3]}_max_nm"] = float(np.abs(d).max())
+    d = sample_differences(faulty, clean)
+    for col, name in enumerate(("id", "grf", "obs")):
+        out[f"{name}_rms_nm"] = float(np.sqrt(np.mean(d[:, col] ** 2)))
+        out[f"{name}_max_nm"] = float(d[:, col].max())
     return out
 
 
@@ -281,12 +458,21 @@ def gate_margins(draws: int = 200, seed: int = 1) -> dict[str, dict[str, float]]
 
 def figures() -> dict[str, Any]:
     """Every figure docs/safety.md quotes, measured now (several seconds)."""
+    largest = largest_horizon()
+    for name, opts in FIGURE_OPTIONS.items():
+        h = dict(opts).get("delay_horizon_cycles")
+        if name.endswith("_h8") and h != largest:
+            raise RuntimeError(f"{name}: runs at H = {h}, the largest horizon is {largest}")
     f: dict[str, Any] = {}
     special = {"encoder_drift_0p5rad_s", "overrun", "re_enable", "loss_and_corruption"}
     for name, (start, specs) in FIGURE_FAULTS.items():
-        if name not in special:
+        if name in special:
+            continue
+        if name in LATENCY_FIGURES:
+            f[name] = latency_effect(specs, start, **_options(name))
+        else:
             cycles = 400 if start == STANDING else 700
-            f[name] = reaction(specs, start, cycles)
+            f[name] = reaction(specs, start, cycles, **_options(name))
     f["encoder_drift_0p5rad_s"] = drift_effect(FIGURE_FAULTS["encoder_drift_0p5rad_s"][1])
     f["overrun"] = overrun_reaction(FIGURE_FAULTS["overrun"][1], FIGURE_FAULTS["overrun"][0])
     at, specs = FIGURE_FAULTS["re_enable"]
@@ -295,6 +481,7 @@ def figures() -> dict[str, Any]:
     f["phases"] = phases()
     f["gate_margins"] = gate_margins()
     f["thresholds"] = {k: v for k, v in orthosis.NodeConfig().to_dict().items() if k != "estimator"}
+    f["largest_horizon"] = largest
     return f
 
 
@@ -317,10 +504,59 @@ def _stop(v: dict[str, Any]) -> str:
     parts = []
     if v.get("degraded_ms") is not None:
         parts.append(f"DEGRADED {_ms(v['degraded_ms'])}")
+    if v["safe_stop_ms"] is None:
+        parts.append("no SAFE_STOP")
+        if v.get("recovered_ms") is not None:
+            parts.append(f"ASSIST again {_ms(v['recovered_ms'])}")
+        return "; ".join(parts)
     parts.append(f"SAFE_STOP {v['fault']} {_ms(v['safe_stop_ms'])}")
     if v.get("zero_ms") is not None:
         parts.append(f"zero {_ms(v['zero_ms'])} later (from {_nm(v['command_at_stop_nm'])})")
     return "; ".join(parts)
+
+
+def _hold(v: dict[str, Any]) -> str:
+    """How the command held from the onset to the safe stop."""
+    if v.get("held_ms") is None:
+        return "the command never held"
+    growth = v["hold_growth_nm"]
+    how = "never growing" if growth <= 0.0 else f"growing by up to {growth:.2f} N m per cycle"
+    until = " to the stop" if v.get("held_to_stop") else ""
+    return f"the command held from {_ms(v['held_ms'])}{until}, {how}"
+
+
+def _absorbed(v: dict[str, Any]) -> str:
+    """Describe what an absorbed delay, reordering or repetition cost (or its reaction)."""
+    if v["degraded_ms"] is not None or v["safe_stop_ms"] is not None:
+        return _stop(v)
+    same = v["max_sample_difference_nm"]
+    est = (
+        f"every sample's estimates identical to the run without it ({v['samples_compared']} "
+        "samples)"
+        if same == 0.0
+        else f"the estimates of a sample differ by up to {same:.3g} N m"
+    )
+    rejected = v["rejected"]
+    why = ", ".join(f"{k} {n}" for k, n in sorted(v["rejected_by_verdict"].items()))
+    return (
+        f"no DEGRADED, no SAFE_STOP; {est}; estimate age up to {_cycles(v['estimate_age_max'])}; "
+        f"the command held {_cycles(v['held_extra'])} more; {rejected} frames rejected"
+        + (f" ({why})" if rejected else "")
+        + f", {v['lost']} samples lost"
+    )
+
+
+def _cycles(n: int) -> str:
+    return f"{n} cycle" if n == 1 else f"{n} cycles"
+
+
+def _horizon_row(name: str, h: int, insole: dict[str, Any], encoder: dict[str, Any]) -> str:
+    return (
+        f"| {name} | {h} | {_ms(insole['degraded_ms'])} / {_ms(encoder['degraded_ms'])} | "
+        f"{_ms(insole['safe_stop_ms'])} / {_ms(encoder['safe_stop_ms'])} | "
+        f"{_ms(insole['held_ms'])} / {_ms(encoder['held_ms'])} | "
+        f"{max(insole['hold_growth_nm'], encoder['hold_growth_nm']):.2f} N m |"
+    )
 
 
 def render(f: dict[str, Any]) -> str:
@@ -331,46 +567,101 @@ def render(f: dict[str, Any]) -> str:
     )
     slow = f["encoder_drift_0p5rad_s"]
     th = f["thresholds"]
+    h, h_max = th["delay_horizon_cycles"], f["largest_horizon"]
+    deg, stop = th["degrade_after"], th["safe_stop_after"]
     rows = [
         (
             "H1 Loss of support mid-rise: an input goes silent",
             "sensor or drive node, cable, connector or bus-off; a silenced sender",
-            "per-input timeout: no accepted frame in a cycle",
-            "1-3 ms: hold the forces / predict the angles; 4 ms: DEGRADED (gain ramps down "
-            "10 %/10 ms); 10 ms: SAFE_STOP, command ramps to zero, latched",
-            "insole: "
+            "per input, in sample time: a sample whose encoder or insole reading has not come "
+            f"within the delay horizon H (`delay_horizon_cycles`, default {h}, at most {h_max}) "
+            "is stepped without it, H cycles after its SYNC, and counted as a bad sample; the "
+            "drive feedback per cycle (no accepted frame)",
+            "from the first missing sample the command holds (its magnitude never grows) while "
+            "the estimators hold the forces / predict the angles; the "
+            f"{deg}th bad sample in a row ({deg} + H ms after the onset): DEGRADED (gain ramps "
+            f"down 10 %/10 ms); the {stop}th ({stop} + H ms): SAFE_STOP, command ramps to zero, "
+            f"latched; drive feedback {deg} / {stop} ms",
+            f"H = {h}: insole: "
             + _stop(f["insole_silence_mid_rise"])
+            + "; "
+            + _hold(f["insole_silence_mid_rise"])
             + "<br>encoder: "
             + _stop(f["encoder_silence_mid_rise"])
+            + "; "
+            + _hold(f["encoder_silence_mid_rise"])
             + "<br>drive feedback: "
-            + _stop(f["drive_silence_mid_rise"]),
-            "the wearer loses the assist over 300 ms and must take the load over (H9)",
+            + _stop(f["drive_silence_mid_rise"])
+            + f"<br>H = {h_max} (the largest): insole: "
+            + _stop(f["insole_silence_mid_rise_h8"])
+            + "; "
+            + _hold(f["insole_silence_mid_rise_h8"])
+            + "<br>encoder: "
+            + _stop(f["encoder_silence_mid_rise_h8"])
+            + "; "
+            + _hold(f["encoder_silence_mid_rise_h8"]),
+            f"for {stop} + H ms (up to {stop + h_max} ms) the wearer gets the held command of "
+            "before the loss, then loses the assist over 300 ms and must take the load over "
+            "(H9)",
         ),
         (
             "H2 A wrong torque from corrupted frames",
             "EMI, bit errors, a faulty transceiver",
             "CRC-8/SAE-J1850 over the data ID and bytes 1..7: every 1- and 2-bit error of a "
             "frame (tested exhaustively); then DBC range and plausibility",
-            "frame not used (as if lost); sustained: SAFE_STOP INVALID",
+            "frame not used (its sample as if the reading were lost: H1); sustained: SAFE_STOP "
+            "INVALID",
             "every frame corrupted: "
             + _stop(f["insole_corrupt_all"])
-            + f"<br>5 % loss + 1 % corruption: no safe stop; OBS RMS {lc['obs_rms_nm']:.2f} N m, "
-            f"max {lc['obs_max_nm']:.2f} N m; GRF RMS {lc['grf_rms_nm']:.2f} N m, max "
-            f"{lc['grf_max_nm']:.2f} N m; ID max {lc['id_max_nm']:.2f} N m",
+            + "<br>5 % loss + 1 % corruption: no safe stop; against the run without faults, "
+            f"per sample: OBS RMS {lc['obs_rms_nm']:.2f} N m, max {lc['obs_max_nm']:.2f} N m; "
+            f"GRF RMS {lc['grf_rms_nm']:.2f} N m, max {lc['grf_max_nm']:.2f} N m; ID max "
+            f"{lc['id_max_nm']:.2f} N m; {lc['samples_lost']} samples with a reading lost; the "
+            f"command held in {100 * lc['held_share']:.0f} % of the cycles (each missing reading "
+            "holds it while its sample waits out the horizon) and differed from the one without "
+            f"faults by up to {lc['command_max_nm']:.2f} N m",
             "a random multi-bit error passes the CRC with probability 1/256 and then has to pass "
             "the range and plausibility checks",
         ),
         (
             "H3 Stale data used as current",
-            "a stuck sender (frozen counter), a delayed or reordered stream",
-            "alive counter: repetition, wrong sequence; the counter's age against the cycle (LATE)",
-            "frame not used; sustained: SAFE_STOP",
-            "stuck counter: "
-            + _stop(f["encoder_stuck_counter"])
-            + "<br>encoder 2 ms late: "
-            + _stop(f["encoder_delay_2ms"]),
-            "a latency that is constant from the start cannot be told from a counter offset "
-            "(no time stamps in the frames)",
+            "a delayed, reordered or repeated stream; a latency that grows; a stuck sender or "
+            "alive counter",
+            "sample time: every reading goes into the sample whose SYNC it echoes "
+            "(`SyncCounter`); a second reading of a sample is REPEATED, one of a sample stepped "
+            "without it or older than H LATE, one echoing no SYNC of the last 15 cycles "
+            "WRONG_SEQUENCE; the drive feedback (not part of a sample) keeps the E2E sequence "
+            "check and its alive counter as a clock: LATE when more than "
+            "max(max_frame_age_cycles, H) cycles behind",
+            "within H a delayed or reordered reading is put back in order: latency only, no "
+            "fault, no estimate changes (the command holds while its sample waits); a constant "
+            "latency within H is no fault; beyond H the sample is stepped without the reading "
+            "and counted as in H1, so a growing delay becomes a timeout once it leaves H",
+            "encoder 2 ms late from 1.0 s: "
+            + _absorbed(f["encoder_delay_2ms"])
+            + "<br>every frame 3 ms late for 10 ms from 1.1 s: "
+            + _absorbed(f["all_delay_3ms_burst"])
+            + "<br>encoder 2 ms late from the start (constant latency): "
+            + _absorbed(f["encoder_constant_latency_2ms"])
+            + "<br>5 % of the frames reordered: "
+            + _absorbed(f["reorder_5_percent"])
+            + f"<br>encoder 10 ms late from 1.0 s (beyond H): H = {h}: "
+            + _stop(f["encoder_delay_10ms"])
+            + f"; H = {h_max}: "
+            + _stop(f["encoder_delay_10ms_h8"])
+            + "<br>every encoder frame sent twice: "
+            + _absorbed(f["encoder_repeated"])
+            + "<br>stuck alive counter (readings and echo fresh): "
+            + _absorbed(f["encoder_stuck_counter"])
+            + "<br>drive feedback 9 ms late from 1.0 s: "
+            + _stop(f["drive_delay_9ms"]),
+            "the 4-bit echo names a SYNC modulo 15: a reading 15 or more cycles old is taken "
+            "for a newer sample's; every such case follows at least 14 lost samples in a row, "
+            "so the ladder has latched SAFE_STOP first as long as "
+            f"safe_stop_after <= 14 (it is {stop}); the drive's counter clock reads ages of 1 to "
+            "7 cycles only: a drive feedback 8 to 14 cycles late is not LATE (at H >= 7 none is), "
+            "only the gap when the delay starts counts; a latency within H costs up to H ms of "
+            "command delay",
         ),
         (
             "H4 Frames from the wrong sender",
@@ -474,14 +765,51 @@ def render(f: dict[str, Any]) -> str:
     out += ["| " + " | ".join(cell.replace("|", "\\|") for cell in r) + " |" for r in rows]
     out += [
         "",
-        "The faults of the measurements, as `python -m hil run --fault` specs (the same run: "
-        "`python -m hil run --scenario cop-step --fault SPEC ...`):",
+        "Worst-case reaction times at the largest delay horizon, H = "
+        f"{h_max}: DEGRADED {_ms(f['insole_silence_mid_rise_h8']['degraded_ms'])} "
+        f"({deg} + {h_max}) and SAFE_STOP {_ms(f['insole_silence_mid_rise_h8']['safe_stop_ms'])} "
+        f"({stop} + {h_max}) after the onset of a silence, "
+        + _hold(f["insole_silence_mid_rise_h8"])
+        + ". The ladder by delay horizon, an input silent from 1.0 s (insole / encoder; the "
+        "command held from the cycle shown, and the largest increase of its magnitude from the "
+        "cycle before the onset to the safe stop):",
         "",
-        "| measurement | `--fault` |",
-        "|---|---|",
+        "| horizon | H | DEGRADED | SAFE_STOP | command held from | largest growth of "
+        "\\|command\\| |",
+        "|---|---|---|---|---|---|",
+        _horizon_row(
+            "default",
+            h,
+            f["insole_silence_mid_rise"],
+            f["encoder_silence_mid_rise"],
+        ),
+        _horizon_row(
+            "largest",
+            h_max,
+            f["insole_silence_mid_rise_h8"],
+            f["encoder_silence_mid_rise_h8"],
+        ),
+        "",
+        "A reading that comes but is invalid (a sensor's fault flag, an implausible value) makes "
+        "its sample complete: it is stepped and counted at once, so those rows (H5) keep the "
+        f"{deg} / {stop} ms of the ladder whatever H; the drive feedback is judged per cycle.",
+        "",
+        "The faults of the measurements, as `python -m hil run --fault` specs (the same run: "
+        "`python -m hil run --scenario cop-step --fault SPEC ...`); node settings that are not "
+        "the defaults are `RigConfig(node_options=...)` of `hil.runner.run` (the command line "
+        "has no option for them):",
+        "",
+        "| measurement | `--fault` | node settings |",
+        "|---|---|---|",
     ]
     out += [
-        f"| {name} | {' '.join(f'`{spec}`' for spec in specs)} |"
+        f"| {name} | {' '.join(f'`{spec}`' for spec in specs)} | "
+        + (
+            ", ".join(f"`{k}={v}`" for k, v in FIGURE_OPTIONS[name])
+            if name in FIGURE_OPTIONS
+            else "-"
+        )
+        + " |"
         for name, (_, specs) in FIGURE_FAULTS.items()
     ]
     out += [

@@ -1,12 +1,25 @@
-"""Every fault kind of issue 5, injected frame by frame on the rig in lockstep.
+"""Every fault kind of issue 5, injected frame by frame on the rig in lockstep, in sample time.
 
 The rig (:mod:`hil.rig`: the plant node replaying the ``cop-step`` sit-to-stand with its knee
 drive, python-can's virtual bus, the estimator node around :class:`orthosis.NodeCore`) runs with
 faults of its vocabulary (:mod:`hil.faults`, the ``--fault`` specs of ``python -m hil run``), or,
 where a test scripts frames that no fault says, with its own edit of a cycle's frames. Each test
-asserts the verdicts, the exact state transitions and reaction times of the ladder
-(supervisor/: DEGRADED after 4 invalid cycles, SAFE_STOP after 10, 1 ms per cycle), and that a
+asserts the verdicts, the exact state transitions and reaction times of the ladder, and that a
 rejected frame changes nothing (the estimates equal those of a run without that frame).
+
+Sample time (issue 11, docs/design.md sections 3a and 8): at the start of cycle ``n`` the node
+sends its SYNC (the command of cycle ``n - 1``); the sensors sample on it and echo its counter,
+and the node puts every reading into the sample it echoes, whatever the cycle it arrives in. A
+sample is stepped as soon as all its readings are in, or when it leaves the delay horizon
+``H = NodeConfig().delay_horizon_cycles`` cycles after its SYNC, without the missing reading.
+The ladder counts bad *samples* as they are stepped (DEGRADED at the 4th in a row, SAFE_STOP at
+the 10th): a reading that never comes (lost, rejected before it could be placed in a sample,
+late) is counted H cycles after its SYNC, so the ladder reacts at ``K + 4 - 1 + H`` and
+``K + 10 - 1 + H`` for a loss from cycle ``K``; a reading that comes but is invalid (a sensor's
+fault flag, implausible) makes its sample complete, stepped and counted at once (``K + 3``,
+``K + 9``). Drive feedback is the actuator's state, not part of a sample: it is judged per
+cycle, as before. While no fresh, valid sample is there the command holds (its magnitude never
+grows).
 
 The plant node sends DriveFeedback, JointEncoder and Insole in every cycle, in that order: a
 cycle's verdicts are in that order (a frame a fault adds where it comes). Cycle ``K`` = 1000
@@ -39,6 +52,10 @@ AT = {DRV: 0, ENC: 1, INS: 2}
 DEGRADE_AFTER, SAFE_STOP_AFTER, RECOVER_AFTER = 4, 10, 20
 STARTUP, SELF_CHECK = 250, 50
 RAMP_RISING_CYCLES, RAMP_STATIC_CYCLES = 300, 50
+#: The delay horizon (NodeConfig's default): a sample waits up to H cycles for its readings.
+H = orthosis.NodeConfig().delay_horizon_cycles
+#: Values of the alive counters (0..14): a SYNC counter comes back every 15 cycles.
+COUNTER_PERIOD = 15
 
 
 @functools.lru_cache(maxsize=1)
@@ -54,6 +71,13 @@ def genuine() -> list[list[Frame]]:
         rig.run()
         sent = rig.plant_node.sent_frames
     return [sent[i : i + 3] for i in range(0, len(sent), 3)]
+
+
+@functools.lru_cache(maxsize=1)
+def id_settle_samples() -> int:
+    """Return the samples after a lost angle before ID is valid again (64 at 1 kHz)."""
+    with lockstep() as rig:
+        return int(orthosis.Estimator(rig.estimator_config).id_settle_samples)
 
 
 def at_cycles(edits: dict[int, Edit]) -> Edit:
@@ -80,16 +104,46 @@ def same_estimates(a: Record, b: Record, upto: int | None = None) -> bool:
     )
 
 
-def assert_ladder(rec: Record, start: int, fault: str) -> None:
-    """DEGRADED at the 4th invalid cycle, SAFE_STOP with ``fault`` at the 10th, latched."""
+def by_sample(rec: Record) -> dict[int, tuple]:
+    """Return the node's record of every sample it stepped (whatever the cycle it was in).
+
+    ``sample -> (complete, (ankle, knee, insole) valid, (id_nm, grf_nm, obs_nm),
+    (id_valid, grf_valid, obs_valid))``.
+    """
+    return {row[0]: tuple(row[1:]) for row in rec.history.stepped}
+
+
+def same_sample_estimates(a: Record, b: Record, samples: range) -> bool:
+    """Whether the node estimated each of `samples` exactly alike in both runs."""
+    sa, sb = by_sample(a), by_sample(b)
+    return all(sa[s][2] == sb[s][2] for s in samples)
+
+
+def assert_ladder(
+    rec: Record, start: int, fault: str, lag: int, sensor: bool = True, hold_from: int | None = None
+) -> None:
+    """DEGRADED at the 4th bad sample, SAFE_STOP with ``fault`` at the 10th, latched.
+
+    `start` is the first bad sample; `lag` the cycles between a bad sample's SYNC and the cycle
+    it is counted in: ``H`` for a reading that never comes (its sample is stepped when it leaves
+    the horizon), 0 for a reading that comes invalid and for the drive feedback (judged per
+    cycle). For a sensor input the command holds from `hold_from` (default `start`: the first
+    cycle without a fresh sample) to the safe stop, its magnitude never growing.
+    """
+    degraded = start + DEGRADE_AFTER - 1 + lag
     assert rec.state[start - 1] == "ASSIST"
-    assert rec.state[start : start + DEGRADE_AFTER - 1] == ["ASSIST"] * (DEGRADE_AFTER - 1)
-    assert rec.first("state", "DEGRADED", start) == start + DEGRADE_AFTER - 1
+    assert rec.state[start:degraded] == ["ASSIST"] * (degraded - start)
+    assert rec.first("state", "DEGRADED", start) == degraded
     stop = rec.first("state", "SAFE_STOP", start)
-    assert stop == start + SAFE_STOP_AFTER - 1
+    assert stop == start + SAFE_STOP_AFTER - 1 + lag
     assert rec.fault[stop] == fault
     assert rec.mode[stop] == "ZERO_TORQUE"
     assert set(rec.state[stop:]) == {"SAFE_STOP"}, "a safe stop is latched"
+    if sensor:
+        hold = start if hold_from is None else hold_from
+        assert all(rec.held[hold:stop]) and not rec.held[hold - 1]
+        c = np.abs(rec.array("command_nm")[hold - 1 : stop + 1])
+        assert (np.diff(c) <= 0.0).all(), "a held command never grows"
 
 
 # --- No fault ----------------------------------------------------------------------------------
@@ -109,42 +163,71 @@ def test_clean_run_assists_after_startup_and_uses_every_frame() -> None:
 # --- Loss (drop, silence) ------------------------------------------------------------------------
 
 
-def test_one_lost_encoder_frame_predicts_only_and_keeps_assisting() -> None:
-    rec = run("drop:encoder@1s+1ms", cycles=K + 50, keep_results=True)
-    r = rec.results[K]
-    assert r.inputs_valid == (False, False, True)
-    assert not r.id_valid and not r.estimates.obs_updated
-    assert r.obs_valid and r.grf_valid is False  # GRF needs a fresh ankle angle
+def test_one_lost_encoder_frame_waits_out_the_horizon_then_predicts_only() -> None:
+    rec = run("drop:encoder@1s+1ms", cycles=K + 100, keep_results=True)
+    # Sample K waits H cycles for its encoder reading: nothing is stepped, the estimates stay
+    # those of sample K - 1, and the command holds (the same gain: exactly the same command).
+    for n in range(K, K + H):
+        r = rec.results[n]
+        assert r.samples_stepped == 0 and r.sample == K - 1 and r.estimate_age_cycles == n - K + 1
+        assert r.held and r.command_nm == rec.command_nm[K - 1]
+    # In cycle K + H it leaves the horizon: stepped predict-only, then the samples that waited
+    # behind it (complete since they came), in sample order.
+    r = rec.results[K + H]
+    assert [row[0] for row in r.stepped] == list(range(K, K + H + 1))
+    st = by_sample(rec)
+    complete, inputs, nm, valid = st[K]
+    assert not complete and inputs == (False, False, True)
+    # ID flagged (no angle), GRF flagged (it needs a fresh ankle angle), OBS valid (predict-only).
+    assert valid == (False, False, True)
+    # Predict-only for one sample: the OBS estimate of sample K moves by far less than 1 N m.
+    assert abs(nm[2] - clean().obs_nm[K]) < 0.5
+    assert all(st[s][0] for s in range(K + 1, K + 100))
+    # ID is valid again only once the SVF has settled from the lost angle (64 samples).
+    settle = id_settle_samples()
+    assert not any(st[s][3][0] for s in range(K, K + settle))
+    assert all(st[s][3][0] for s in range(K + settle, K + 100))
     assert set(rec.state[K - 5 :]) == {"ASSIST"}
-    # Predict-only for one cycle: the OBS estimate moves by far less than 1 N m.
-    assert abs(rec.obs_nm[K] - clean().obs_nm[K]) < 0.5
 
 
 def test_three_lost_insole_frames_hold_the_forces_without_degrading() -> None:
     rec = run("drop:insole@1s+3ms", cycles=K + 100)
     assert set(rec.state[K - 1 :]) == {"ASSIST"}
-    # Held forces: the GRF estimate stays at its last valid value while the insole is missing.
-    assert rec.grf_nm[K] == rec.grf_nm[K - 1] == rec.grf_nm[K + 2]
+    # Held forces: the GRF estimate of the samples without an insole reading is that of the
+    # last sample with one.
+    st = by_sample(rec)
+    assert [st[s][1] for s in range(K, K + 3)] == [(True, True, False)] * 3
+    assert st[K][2][1] == st[K + 1][2][1] == st[K + 2][2][1] == st[K - 1][2][1]
+    assert st[K + 3][2][1] != st[K - 1][2][1]
 
 
 def test_four_lost_insole_frames_degrade_then_recover() -> None:
     rec = run("drop:insole@1s+4ms", cycles=K + 200)
-    assert rec.first("state", "DEGRADED", K) == K + DEGRADE_AFTER - 1
-    # 20 consecutive all-valid cycles from K + 4 on: ASSIST again in cycle K + 4 + 19.
-    assert rec.first("state", "ASSIST", K + DEGRADE_AFTER) == K + DEGRADE_AFTER + RECOVER_AFTER - 1
+    degraded = K + DEGRADE_AFTER - 1 + H
+    assert rec.first("state", "DEGRADED", K) == degraded
+    # The cycle that steps the 4th lost sample also steps the good ones behind it, and counts as
+    # bad (a cycle is judged by the longest run it saw): 20 all-valid cycles after it, ASSIST.
+    assert rec.first("state", "ASSIST", degraded) == degraded + RECOVER_AFTER
     assert "SAFE_STOP" not in rec.state
     # DEGRADED ramps the gain down: the command falls below the clean one, then returns.
     c, c0 = rec.array("command_nm"), clean().array("command_nm")[: K + 200]
-    assert (c[K + 10 : K + 30] < c0[K + 10 : K + 30]).all()
+    assert (c[K + 10 + H : K + 30 + H] < c0[K + 10 + H : K + 30 + H]).all()
 
 
 @pytest.mark.parametrize(
-    ("target", "fault"),
-    [("insole", "INSOLE_TIMEOUT"), ("encoder", "ENCODER_TIMEOUT"), ("drive", "DRIVE_TIMEOUT")],
+    ("target", "fault", "lag"),
+    [
+        ("insole", "INSOLE_TIMEOUT", H),
+        ("encoder", "ENCODER_TIMEOUT", H),
+        # the drive feedback is not part of a sample: judged per cycle
+        ("drive", "DRIVE_TIMEOUT", 0),
+    ],
 )
-def test_silent_input_degrades_after_4_ms_and_stops_after_10_ms(target: str, fault: str) -> None:
+def test_silent_input_degrades_after_4_plus_h_ms_and_stops_after_10_plus_h_ms(
+    target: str, fault: str, lag: int
+) -> None:
     rec = run(f"silence:{target}@1s+50ms", cycles=K + 600)
-    assert_ladder(rec, K, fault)
+    assert_ladder(rec, K, fault, lag, sensor=target != "drive")
     # The input is back after 50 ms: still latched 550 ms later.
     assert rec.state[-1] == "SAFE_STOP" and rec.fault[-1] == fault
 
@@ -156,7 +239,7 @@ def test_silent_drive_feedback_is_ignored_when_not_required() -> None:
 
 def test_safe_stop_ramps_the_command_to_zero_in_300_ms_mid_rise() -> None:
     rec = run("silence:insole@1s", cycles=K + 400)
-    stop = K + SAFE_STOP_AFTER - 1
+    stop = K + SAFE_STOP_AFTER - 1 + H
     c = rec.array("command_nm")
     c0 = c[stop - 1]
     assert c0 > 60.0  # well above the 10 N m support threshold: the rising ramp
@@ -170,8 +253,8 @@ def test_safe_stop_ramps_the_command_to_zero_in_300_ms_mid_rise() -> None:
 @pytest.mark.parametrize("start", [SEATED, STANDING])
 def test_safe_stop_seated_or_standing_uses_the_50_ms_ramp(start: int) -> None:
     rec = run(f"silence:insole@{start}ms", cycles=start + 200)
-    stop = start + SAFE_STOP_AFTER - 1
-    assert rec.state[stop] == "SAFE_STOP"
+    stop = start + SAFE_STOP_AFTER - 1 + H
+    assert rec.first("state", "SAFE_STOP", start) == stop
     c = rec.array("command_nm")
     assert abs(c[stop - 1]) < 10.0
     zero = int(np.nonzero(c[stop:] == 0.0)[0][0]) + 1
@@ -182,17 +265,19 @@ def test_status_frame_reports_state_fault_and_protocol_version() -> None:
     rec = run("silence:insole@1s", cycles=K + 40, keep_results=True)
     status = [r.status for r in rec.results]
     assert all((s is not None) == (n % 10 == 0) for n, s in enumerate(status))
+    assert rec.state[K + 30] == "SAFE_STOP"
     sig = _core.wire_decode(STATUS, status[K + 30], choices=True)
     assert sig["EstimatorState"] == "SAFE_STOP"
     assert sig["FaultCode"] == "INSOLE_TIMEOUT"
-    assert sig["ProtocolVersion"] == _core.WIRE_PROTOCOL_VERSION == 1
+    # protocol 2: the sensor frames echo the SYNC counter (issue 11)
+    assert sig["ProtocolVersion"] == _core.WIRE_PROTOCOL_VERSION == 2
     assert sig["RejectedFrameCount"] == 0
     cmd = _core.wire_decode(COMMAND, rec.results[K + 30].command, choices=True)
     assert cmd["Mode"] == "ZERO_TORQUE" and cmd["FaultCode"] == "INSOLE_TIMEOUT"
     assert cmd["KneeTorqueSetpoint"] == pytest.approx(rec.command_nm[K + 30], abs=0.005)
 
 
-# --- Repetition, delay, reordering, stuck counter -----------------------------------------------
+# --- Repetition, delay, reordering, stuck sender ------------------------------------------------
 
 
 def test_repeated_frame_in_the_same_cycle_is_rejected_and_changes_nothing() -> None:
@@ -205,47 +290,149 @@ def test_old_frame_instead_of_the_new_one_is_a_repetition() -> None:
     def old(n: int, frames: list[Frame]) -> list[Frame]:
         return [genuine()[K][AT[ENC]] if f[0] == ENC else f for f in frames]
 
-    rec = run(cycles=K + 50, edit=at_cycles({K + 1: old}))
+    rec = run(cycles=K + 50, edit=at_cycles({K + 1: old}), keep_results=True)
+    # The frame of K echoes SYNC K: a second reading of sample K, which has its own.
     assert rec.verdicts[K + 1][AT[ENC]] == V["REPEATED"]
-    assert rec.inputs[K + 1] == (False, False, True)
+    # Sample K + 1 has no encoder reading: stepped predict-only when it leaves the horizon.
+    assert rec.results[K + 1 + H].stepped[0][0] == K + 1
+    st = by_sample(rec)
+    assert st[K + 1][:2] == (False, (False, False, True))
+    assert st[K] == by_sample(clean())[K], "the repetition changed nothing of sample K"
     assert set(rec.state[K:]) == {"ASSIST"}
 
 
-def test_delayed_frame_behind_a_newer_one_is_out_of_sequence() -> None:
-    # The encoder frame of cycle K comes 2 ms late, after the one of K + 1 was accepted.
-    rec = run("delay=2ms:encoder@1s+1ms", cycles=K + 50)
-    assert rec.inputs[K] == (False, False, True)
-    assert rec.verdicts[K + 2] == [V["WRONG_SEQUENCE"], 0, 0, 0]
+def _encoder_frame_echoing(n: int, sync_counter: int) -> Frame:
+    """Return the genuine encoder frame of cycle `n` echoing another SYNC counter (15: none).
+
+    Its readings and its alive counter are those of the genuine frame; the CRC is recomputed.
+    """
+    signals = dict(_core.wire_decode(ENC, genuine()[n][AT[ENC]][1]))
+    counter = int(signals.pop("AliveCounter"))
+    signals.pop("CRC")
+    signals["SyncCounter"] = sync_counter
+    return ENC, _core.wire_encode("JointEncoder", signals, counter)
+
+
+def _sync_counter(n: int) -> int:
+    """Return the SYNC counter the sensors echo in cycle `n` of the fault-free run."""
+    return int(_core.wire_decode(ENC, genuine()[n][AT[ENC]][1])["SyncCounter"])
+
+
+@pytest.mark.parametrize(
+    ("echo", "verdict"),
+    [
+        (None, "WRONG_SEQUENCE"),  # echoes no SYNC (15): not in step with this node
+        # an earlier sample, inside or beyond the horizon, that has its reading (the buffers
+        # keep the readings of the last 16 samples): a second reading of it
+        *((-j, "REPEATED") for j in (1, H, H + 1, COUNTER_PERIOD - 1)),
+    ],
+)
+def test_a_reading_is_judged_by_the_sync_it_echoes(echo: int | None, verdict: str) -> None:
+    # The encoder frame of cycle K echoes another SYNC than its own (the SYNC of K + echo, or
+    # none): its readings never count for sample K, which is stepped without them. (A reading
+    # of a sample stepped without it is LATE: the delay tests below.)
+    frame = _encoder_frame_echoing(K, 15 if echo is None else _sync_counter(K + echo))
+
+    def other(n: int, frames: list[Frame]) -> list[Frame]:
+        return [frame if f[0] == ENC else f for f in frames]
+
+    def drop(n: int, frames: list[Frame]) -> list[Frame]:
+        return [f for f in frames if f[0] != ENC]
+
+    rec = run(cycles=K + 100, edit=at_cycles({K: other}))
+    assert rec.verdicts[K][AT[ENC]] == V[verdict]
+    assert by_sample(rec)[K][:2] == (False, (False, False, True))
+    assert same_estimates(rec, run(cycles=K + 100, edit=at_cycles({K: drop})))
     assert set(rec.state[K:]) == {"ASSIST"}
 
 
-def test_sustained_delay_is_late_and_stops_like_a_timeout() -> None:
-    # Every encoder frame from K on arrives two cycles late, in order: the counters follow each
-    # other, only their age against the cycle shows the delay. Used as current, these stale
-    # angles gave ID +714 N m; rejected as LATE they count as lost.
-    rec = run("delay=2ms:encoder@1s", cycles=K + 100)
-    assert rec.verdicts[K] == [0, 0] and rec.verdicts[K + 1] == [0, 0]
-    # From K + 2 on the delayed encoder frame is the first of its cycle.
-    late = [n for n in range(K, K + 100) if rec.verdicts[n][0] == V["LATE"]]
-    # Late from the first delayed frame on, until the new counter offset has out-voted the old
-    # one (a latency that stays constant is learnt, like the one of the test below); by then
-    # the safe stop has long latched.
-    assert late == list(range(K + 2, late[-1] + 1)) and late[-1] >= K + 2 * SAFE_STOP_AFTER
-    assert_ladder(rec, K, "ENCODER_TIMEOUT")
-    ok = slice(0, K + SAFE_STOP_AFTER - 1)
-    assert np.abs(rec.array("id_nm")[ok] - clean().array("id_nm")[ok]).max() < 5.0
+def test_a_frame_delayed_behind_newer_ones_is_put_back_in_order() -> None:
+    # The encoder frame of cycle K comes 2 ms late, after the one of K + 1 was accepted. It
+    # echoes SYNC K: its reading goes into sample K, and samples K .. K + 2 are stepped in
+    # order in cycle K + 2 (delay, incorrect sequence: latency only).
+    rec = run("delay=2ms:encoder@1s+1ms", cycles=K + 50, keep_results=True)
+    assert rec.verdicts[K] == [0, 0] and rec.verdicts[K + 2] == [0, 0, 0, 0]
+    assert all(v == [0, 0, 0] for v in rec.verdicts[K + 1 : K + 2] + rec.verdicts[K + 3 :])
+    assert [r.samples_stepped for r in rec.results[K : K + 3]] == [0, 0, 3]
+    assert [row[0] for row in rec.results[K + 2].stepped] == [K, K + 1, K + 2]
+    assert all(by_sample(rec)[s][0] for s in range(K, K + 50))
+    assert same_sample_estimates(rec, clean(), range(K + 50))
+    # The command holds while sample K waits, then follows the estimates again.
+    assert rec.held[K : K + 3] == [True, True, False]
+    assert set(rec.state[K:]) == {"ASSIST"}
 
 
-def test_one_cycle_of_constant_latency_from_the_start_is_not_late() -> None:
-    # A sender whose frames always arrive one cycle after their counter says: the offset is
-    # learnt, nothing is late (a constant latency cannot be told from a counter offset).
+@pytest.mark.parametrize("delay", range(1, H + 1))
+def test_a_latency_step_inside_the_horizon_costs_latency_only(delay: int) -> None:
+    # Every encoder frame from K on arrives `delay` cycles late, in order. Each reading goes into
+    # the sample it echoes: every sample's estimates are those of the run without the delay, the
+    # samples are stepped `delay` cycles after their SYNC, and the command holds meanwhile.
+    # (Before sample time these angles were rejected as LATE and the node stopped; used as
+    # current they gave ID +714 N m.)
+    rec = run(f"delay={delay}ms:encoder@1s", cycles=K + 100)
+    assert rec.verdicts[K : K + delay] == [[0, 0]] * delay
+    assert all(v == [0, 0, 0] for v in rec.verdicts[K + delay :])
+    assert same_sample_estimates(rec, clean(), range(K + 100 - delay))
+    assert rec.age[K - 1] == 0 and rec.age[K + delay :] == [delay] * (100 - delay)
+    assert all(rec.held[K : K + delay]) and not any(rec.held[K + delay :])
+    assert set(rec.state[K - 1 :]) == {"ASSIST"}
+
+
+def test_a_delay_beyond_the_horizon_is_late_and_stops_like_a_timeout() -> None:
+    # H + 1 cycles late: every reading arrives one cycle after its sample has left the horizon
+    # (stepped without it). Stale angles are never used as current: each one is LATE.
+    rec = run(f"delay={H + 1}ms:encoder@1s", cycles=K + 100)
+    late = [n for n in range(K, K + 100) if V["LATE"] in rec.verdicts[n]]
+    assert late == list(range(K + H + 1, K + 100))
+    st = by_sample(rec)
+    assert all(st[s][:2] == (False, (False, False, True)) for s in range(K, K + 100 - H))
+    assert_ladder(rec, K, "ENCODER_TIMEOUT", H)
+
+
+def test_a_growing_delay_is_no_fault_inside_the_horizon_and_a_timeout_once_it_leaves_it() -> None:
+    # The encoder's latency grows by one cycle every 10 cycles from K on: the frame of cycle
+    # n >= K arrives (n - K) // 10 + 1 cycles late. While the latency is within H each reading
+    # goes into its own sample; the first frame more than H cycles late (that of cycle K + 10 H)
+    # is LATE, and so is every one after it: the ladder counts the samples from K + 10 H on.
+    later: dict[int, list[Frame]] = {}
+
+    def grow(n: int, frames: list[Frame]) -> list[Frame]:
+        out = later.pop(n, [])
+        for f in frames:
+            if n >= K and f[0] == ENC:
+                later.setdefault(n + (n - K) // 10 + 1, []).append(f)
+            else:
+                out.append(f)
+        return out
+
+    first_late = K + 10 * H
+    rec = run(cycles=first_late + 50, edit=grow)
+    st = by_sample(rec)
+    assert all(st[s][0] for s in range(first_late))
+    assert same_sample_estimates(rec, clean(), range(first_late))
+    assert set(rec.state[K : first_late + DEGRADE_AFTER - 1 + H]) == {"ASSIST"}
+    late = [n for n in range(K, first_late + 50) if V["LATE"] in rec.verdicts[n]]
+    assert late[0] == first_late + H + 1
+    assert all(not st[s][0] for s in range(first_late, first_late + 50 - H))
+    # The command follows the samples up to K + 10 H - 1 (the last ones H cycles old) and holds
+    # from the cycle the first lost one is stepped in.
+    assert_ladder(rec, first_late, "ENCODER_TIMEOUT", H, hold_from=first_late + H)
+
+
+def test_one_cycle_of_constant_latency_from_the_start_is_no_fault() -> None:
+    # A sender whose frames always arrive one cycle after their SYNC: every reading goes into its
+    # own sample, one cycle later; nothing is late, and no estimate changes (before sample time
+    # the node could not tell such a latency from a counter offset and paired each angle with
+    # the wrong insole sample).
     rec = run("delay=1ms:encoder@0s", cycles=600)
     assert rec.verdicts[0] == [0, 0]
     assert all(v == [0, 0, 0] for v in rec.verdicts[1:])
     assert rec.state[-1] == "ASSIST"
+    assert set(rec.age[1:]) == {1}
+    assert same_sample_estimates(rec, clean(), range(599))
 
 
-def test_reordered_pair_accepts_the_newer_and_rejects_the_older() -> None:
+def test_reordered_pair_is_put_back_in_order() -> None:
     held: list[Frame] = []
 
     def hold(n: int, frames: list[Frame]) -> list[Frame]:
@@ -255,17 +442,49 @@ def test_reordered_pair_accepts_the_newer_and_rejects_the_older() -> None:
     def after_the_newer(n: int, frames: list[Frame]) -> list[Frame]:
         return frames[: AT[ENC] + 1] + held + frames[AT[ENC] + 1 :]
 
-    rec = run(cycles=K + 50, edit=at_cycles({K: hold, K + 1: after_the_newer}))
-    assert rec.verdicts[K + 1] == [0, 0, V["WRONG_SEQUENCE"], 0]
-    assert rec.inputs[K + 1] == (True, True, True)
+    rec = run(cycles=K + 50, edit=at_cycles({K: hold, K + 1: after_the_newer}), keep_results=True)
+    # Both accepted: the older one echoes SYNC K and goes into sample K, stepped in order.
+    assert rec.verdicts[K] == [0, 0] and rec.verdicts[K + 1] == [0, 0, 0, 0]
+    assert [row[0] for row in rec.results[K + 1].stepped] == [K, K + 1]
+    assert same_sample_estimates(rec, clean(), range(K + 50))
+    assert rec.held[K : K + 2] == [True, False]
     assert set(rec.state[K:]) == {"ASSIST"}
 
 
-def test_stuck_counter_is_repetition_and_stops_after_10_ms() -> None:
-    # The counter stays at that of the frame of K - 1: every frame from K repeats it.
+def test_a_stuck_alive_counter_alone_changes_nothing() -> None:
+    # The encoder's alive counter stays at that of its frame of K - 1 while its readings and its
+    # SYNC echo stay fresh. A sensor frame's counter sequence is not judged (the echo says the
+    # sample; the counter must only be valid): nothing is rejected, no estimate changes.
     rec = run("freeze:encoder@999ms", cycles=K + 100)
-    assert all(v[AT[ENC]] == V["REPEATED"] for v in rec.verdicts[K : K + 100])
-    assert_ladder(rec, K, "ENCODER_INVALID")
+    assert all(v == [0, 0, 0] for v in rec.verdicts)
+    assert same_estimates(rec, clean(), K + 100)
+
+
+def test_a_stuck_sender_repeating_its_last_frame_is_repetition_and_stops() -> None:
+    # The encoder sends its frame of K - 1 again (the same bytes: the same SYNC echo) in every
+    # cycle from K on: a second reading of sample K - 1, REPEATED, and the samples from K on
+    # lose their encoder reading: the ladder counts them as they leave the horizon.
+    stale = genuine()[K - 1][AT[ENC]]
+
+    def stuck(n: int, frames: list[Frame]) -> list[Frame]:
+        return [stale if n >= K and f[0] == ENC else f for f in frames]
+
+    rec = run(cycles=K + 100, edit=stuck)
+    # The 4-bit echo names the SYNC of K - 1 + 15 as well: in that cycle (and every 15 after)
+    # the stale frame is the reading of the sample being taken. By then the samples K .. K + 13
+    # are lost, more than SAFE_STOP_AFTER in a row: the safe stop has latched before that sample
+    # is stepped, so the stale reading never reaches the command.
+    alias = K - 1 + COUNTER_PERIOD
+    rep = [n for n in range(K, K + 100) if rec.verdicts[n][AT[ENC]] == V["REPEATED"]]
+    assert rep == [n for n in range(K, K + 100) if (n - alias) % COUNTER_PERIOD != 0]
+    st = by_sample(rec)
+    assert all(not st[s][0] for s in range(K, alias)) and st[alias][0]
+    stop = K + SAFE_STOP_AFTER - 1 + H
+    assert rec.sample.index(alias) > stop
+    # The cause of a lost sample is the worst of the frames of its input that could not be
+    # placed since the last lost sample was stepped: REPEATED (INVALID), but in the alias cycle
+    # the frame was placed (at H = 5 that is the safe-stop cycle): no frame, a TIMEOUT.
+    assert_ladder(rec, K, "ENCODER_TIMEOUT" if stop == alias else "ENCODER_INVALID", H)
 
 
 def test_invalid_counter_15_is_rejected() -> None:
@@ -372,42 +591,49 @@ def test_masquerade_insertion_and_length_are_rejected_and_change_nothing(
     assert same_estimates(rec, clean(), K + 100)
 
 
-def test_inserted_frame_with_the_next_counter_costs_one_genuine_frame() -> None:
-    # A valid frame with the next counter (a babbling or duplicated sender): accepted, and the
-    # genuine frame of the next cycle then looks repeated; the stream resumes after that.
+def test_inserted_frame_with_the_next_counter_is_a_second_reading_and_changes_nothing() -> None:
+    # A valid frame with the next alive counter (a babbling or duplicated sender): it echoes the
+    # SYNC of the genuine one, so it is a second reading of sample K, REPEATED at once; the
+    # genuine frames after it are used as usual (a sensor frame's counter sequence is not judged;
+    # before sample time the next genuine frame looked repeated and was lost).
     rec = run("insert:encoder@1s+1ms", cycles=K + 50)
-    assert rec.verdicts[K] == [0, 0, 0, 0]
-    assert rec.verdicts[K + 1][AT[ENC]] == V["REPEATED"]
-    assert all(v == [0, 0, 0] for v in rec.verdicts[K + 2 :])
+    assert rec.verdicts[K] == [0, 0, V["REPEATED"], 0]
+    assert all(v == [0, 0, 0] for v in rec.verdicts[K + 1 :])
+    assert same_estimates(rec, clean(), K + 50)
     assert set(rec.state[K:]) == {"ASSIST"}
 
 
 # --- Range, plausibility, sensor faults, NaN -----------------------------------------------------
 
 
-def _with_raw(data: bytes, start_bit: int, length: int, raw: int, can_id: int) -> bytes:
+def _with_raw(data: bytes, signal: str, raw: int, can_id: int) -> bytes:
+    """Return `data` with the raw value of `signal` (as the DBC places it), protected again."""
+    sig = wire.message(can_id).get_signal_by_name(signal)
     word = int.from_bytes(data, "little")
-    mask = ((1 << length) - 1) << start_bit
-    word = (word & ~mask) | ((raw << start_bit) & mask)
+    mask = ((1 << sig.length) - 1) << sig.start
+    word = (word & ~mask) | ((raw << sig.start) & mask)
     return _core.wire_protect(can_id, data[1] & 0x0F, word.to_bytes(8, "little"))
 
 
 @pytest.mark.parametrize(
-    ("can_id", "start", "length", "raw"),
+    ("can_id", "signal", "raw"),
     [
-        (ENC, 16, 24, 1_000_000),  # AnkleAngle 0.2 rad < 0.75 rad
-        (ENC, 40, 24, 0),  # KneeFlexion -0.5 rad < -0.35 rad
-        (INS, 16, 13, 0),  # ToeNormalForce -1300 N < -1200 N
-        (DRV, 12, 4, 7),  # DriveState 7: not in the value table
+        (ENC, "AnkleAngle", 500_000),  # 0.2 rad < 0.75 rad
+        (ENC, "KneeFlexion", 0),  # -0.5 rad < -0.35 rad
+        (INS, "ToeNormalForce", 0),  # -1300 N < -1200 N
+        (DRV, "DriveState", 7),  # not in the value table
     ],
 )
-def test_dbc_range_violation_is_rejected(can_id: int, start: int, length: int, raw: int) -> None:
+def test_dbc_range_violation_is_rejected(can_id: int, signal: str, raw: int) -> None:
     def bad(n: int, frames: list[Frame]) -> list[Frame]:
-        return [(i, _with_raw(d, start, length, raw, i) if i == can_id else d) for i, d in frames]
+        return [(i, _with_raw(d, signal, raw, i) if i == can_id else d) for i, d in frames]
 
     rec = run(cycles=K + 30, edit=at_cycles({K: bad}))
     assert rec.verdicts[K][AT[can_id]] == V["RANGE"]
     assert set(rec.state[K:]) == {"ASSIST"}
+    if can_id != DRV:
+        # rejected before it could be placed in a sample: sample K is stepped without it
+        assert not by_sample(rec)[K][0]
 
 
 def test_angle_jump_is_implausible_for_one_frame_and_the_next_is_used() -> None:
@@ -436,14 +662,16 @@ def test_normal_force_against_body_weight(forces: tuple[float, ...]) -> None:
     values = ",".join(f"{name}={f:g}" for name, f in zip(names, forces, strict=True))
     rec = run(f"set={values}:insole@1s", cycles=K + 30)
     assert all(v[AT[INS]] == V["IMPLAUSIBLE"] for v in rec.verdicts[K : K + 30])
-    assert_ladder(rec, K, "IMPLAUSIBLE_INPUT")
+    # A reading that comes invalid completes its sample: stepped and counted at once (lag 0).
+    assert_ladder(rec, K, "IMPLAUSIBLE_INPUT", 0)
 
 
 def test_insole_fault_flag_holds_the_forces_and_stops_after_10_ms() -> None:
     rec = run("set=InsoleFault=1:insole@1s", cycles=K + 30)
     assert all(v[AT[INS]] == V["SENSOR_FAULT"] for v in rec.verdicts[K : K + 30])
-    assert rec.grf_nm[K] == rec.grf_nm[K - 1]
-    assert_ladder(rec, K, "INSOLE_INVALID")
+    # the flagged reading completes sample K: stepped at once, with the forces held
+    assert rec.sample[K] == K and rec.grf_nm[K] == rec.grf_nm[K - 1]
+    assert_ladder(rec, K, "INSOLE_INVALID", 0)
 
 
 def test_both_encoder_faults_reject_the_frame() -> None:
@@ -456,7 +684,8 @@ def test_one_encoder_fault_makes_the_angles_invalid_and_stops_after_10_ms() -> N
     assert rec.verdicts[K][AT[ENC]] == 0  # the frame itself is fine; the knee channel is flagged
     assert rec.inputs[K] == (True, False, True)
     assert not rec.results[K].id_valid and not rec.results[K].estimates.obs_updated
-    assert_ladder(rec, K, "ENCODER_INVALID")
+    assert rec.sample[K] == K  # a reading that came (flagged): its sample is stepped at once
+    assert_ladder(rec, K, "ENCODER_INVALID", 0)
 
 
 @pytest.mark.parametrize("value", [float("nan"), float("inf"), -float("inf")])
@@ -587,18 +816,24 @@ def test_plausible_drift_that_drives_the_observer_off_is_divergence(
 @pytest.mark.parametrize("seed", [5, 11, 2024])
 def test_cop_step_keeps_assisting_under_5_percent_loss_and_1_percent_corruption(seed: int) -> None:
     # drop:0.05 and corrupt:0.01 through the rig's fault bus, against the clean run of the same
-    # seed (sensor noise and the faults' draws).
+    # seed (sensor noise and the faults' draws), sample by sample: a lost reading delays its
+    # sample by up to H cycles (latency, the command holds meanwhile), which a comparison cycle
+    # by cycle would count as an error of the estimate.
     f = loss_and_corruption(seed=seed)
     assert not f["safe_stop"], f
     assert f["frames_received"] < 0.96 * f["frames_sent"]  # the loss really happened
     assert f["frames_rejected"] > 40  # and the corruption (1 % of ~8550 frames)
+    assert f["samples_lost"] > 250  # about 11 % of the samples lost a reading
     assert f["grf_rms_nm"] < 0.5 and f["obs_rms_nm"] < 0.5
     assert f["obs_max_nm"] < 5.0 and f["grf_max_nm"] < 10.0
     # A held angle would spike ID by hundreds of N m; an extrapolated one over two or three lost
-    # encoder frames in a row costs up to 14 N m (seeds 1-39; 12.7 N m here with seed 2024).
+    # encoder frames in a row costs up to 14 N m (seeds 1-39; 12.6 N m here with seed 2024).
     # Issue 5 asked for 10 N m, which held for the draws of the old harness's generator at these
     # three seeds only (seeds 4, 6, 7 gave 12.4, 11.0, 11.5 N m there).
     assert f["id_max_nm"] < 15.0
+    # Each lost reading holds the command while its sample waits out the horizon: it holds in
+    # about 40 % of the cycles, within 5 N m of the clean run's command (rate limit 2 N m/cycle).
+    assert 0.2 < f["held_share"] < 0.6 and f["command_max_nm"] < 5.0
 
 
 def test_every_corrupted_frame_is_rejected() -> None:
@@ -615,13 +850,17 @@ def test_every_corrupted_frame_is_rejected() -> None:
 @pytest.mark.parametrize(
     ("fault", "degraded", "stop", "code"),
     [
-        ("silence:insole@1.0s+30ms", K + 3, K + 9, "INSOLE_TIMEOUT"),
+        # a reading that never comes is counted when its sample leaves the horizon: H later
+        ("silence:insole@1.0s+30ms", K + 3 + H, K + 9 + H, "INSOLE_TIMEOUT"),
+        ("corrupt:insole@1.0s", K + 3 + H, K + 9 + H, "INSOLE_INVALID"),
+        ("masquerade=0x123:encoder@1.0s", K + 3 + H, K + 9 + H, "ENCODER_TIMEOUT"),
+        (f"delay={H + 1}ms:encoder@1.0s", K + 3 + H, K + 9 + H, "ENCODER_TIMEOUT"),
+        # the drive feedback is judged per cycle
         ("drop:drive@1.0s", K + 3, K + 9, "DRIVE_TIMEOUT"),
-        ("corrupt:insole@1.0s", K + 3, K + 9, "INSOLE_INVALID"),
-        ("masquerade=0x123:encoder@1.0s", K + 3, K + 9, "ENCODER_TIMEOUT"),
-        ("delay=2ms:encoder@1.0s", K + 3, K + 9, "ENCODER_TIMEOUT"),
-        # the first frozen frame is the genuine one of cycle K: repetitions from K + 1
-        ("freeze:encoder@1.0s", K + 4, K + 10, "ENCODER_INVALID"),
+        # inside the horizon a delay is latency only; a stuck alive counter alone is no fault
+        ("delay=2ms:encoder@1.0s", None, None, None),
+        (f"delay={H}ms:encoder@1.0s", None, None, None),
+        ("freeze:encoder@1.0s", None, None, None),
         ("repeat:encoder@1.0s+5ms", None, None, None),
         ("reorder:encoder@1.0s+1ms", None, None, None),
         ("insert:encoder@1.0s+1ms", None, None, None),

@@ -12,7 +12,9 @@ every cycle:
   counts add up to those frames;
 * the command frame the node sends decodes to the command and mode it reports;
 * a frame with a non-zero verdict is never used: the run equals, bit for bit, the run in which
-  those frames were never sent.
+  those frames were never sent;
+* a sensor reading is placed by the SYNC it echoes (sample time, issue 11): in its own sample,
+  REPEATED for an earlier sample that has its reading, WRONG_SEQUENCE for no SYNC.
 """
 
 from __future__ import annotations
@@ -48,6 +50,21 @@ def flip_bits(data: bytes, bits: list[int]) -> bytes:
 def operator_frame(name: str, signals: dict[str, float | int | str], counter: int) -> Frame:
     """Build a frame of the operator's (HMI) with its E2E header."""
     return wire.frame_id(name), _core.wire_encode(name, signals, wire.alive_counter(counter))
+
+
+def with_echo(can_id: int, payload: bytes, echo_of: bytes) -> bytes:
+    """Return `payload` with the SYNC echo (``SyncCounter``) of the sensor frame `echo_of`.
+
+    A frame without the signal (the drive feedback) is returned unchanged.
+    """
+    msg = wire.message(can_id)
+    if "SyncCounter" not in [sig.name for sig in msg.signals]:
+        return payload
+    sig = msg.get_signal_by_name("SyncCounter")
+    mask = ((1 << sig.length) - 1) << sig.start
+    word = int.from_bytes(payload, "little") & ~mask
+    word |= int.from_bytes(echo_of, "little") & mask
+    return word.to_bytes(len(payload), "little")
 
 
 def given_to_core(frame: Frame) -> bool:
@@ -110,7 +127,15 @@ class Faulty:
         extra: list[Frame] = []
         for e in self.by_cycle.get(n, []):
             kind = e[0]
-            if kind in ("drop", "corrupt", "duplicate", "reorder", "delay", "valid_garbage"):
+            if kind in (
+                "drop",
+                "corrupt",
+                "duplicate",
+                "reorder",
+                "delay",
+                "valid_garbage",
+                "synced_garbage",
+            ):
                 i = e[2]
                 if i >= len(frames):
                     continue
@@ -125,10 +150,13 @@ class Faulty:
                     frames[i], frames[i + 1] = frames[i + 1], frames[i]
                 elif kind == "delay":
                     self.later.setdefault(n + e[3], []).append(frames.pop(i))
-                elif kind == "valid_garbage":
+                elif kind in ("valid_garbage", "synced_garbage"):
                     # random payload, correct CRC and counter: passes the E2E check and meets
-                    # the range and plausibility checks
+                    # the range and plausibility checks; synced: with the genuine frame's SYNC
+                    # echo (a sensor in step with the node), else a partly random one
                     payload = data[:2] + e[3]
+                    if kind == "synced_garbage":
+                        payload = with_echo(cid, payload, data)
                     frames[i] = (cid, _core.wire_protect(cid, data[1] & 0x0F, payload))
             elif kind == "garbage":
                 extra.append((e[2], e[3]))
@@ -273,15 +301,90 @@ def test_a_frame_with_a_nonzero_verdict_is_never_used(events: list[tuple]) -> No
     )
 )
 def test_random_sensor_garbage_with_valid_protection(garbage: list[tuple]) -> None:
-    # Random payloads with a correct CRC and counter: they pass the E2E check, so only the DBC
+    # Random payloads with a correct CRC and counter, and (sensor frames) the SYNC echo of the
+    # genuine frame: they pass the E2E check and are placed in their own sample, so only the DBC
     # range, the value tables and the plausibility checks stand between them and the filters.
-    faulty = Faulty([("valid_garbage", n, i, p) for n, i, p in garbage])
+    faulty = Faulty([("synced_garbage", n, i, p) for n, i, p in garbage])
     with lockstep(edit=faulty, keep_results=True) as rig:
         rig.run(END)
     check_invariants(rig)
     allowed = {VERDICT[v] for v in ("ACCEPTED", "RANGE", "SENSOR_FAULT", "IMPLAUSIBLE")}
     for n, i, _ in garbage:
         assert rig.record.verdicts[n][i] in allowed
+
+
+#: Cycles between two garbage frames of the echo test: more than the 15 samples an echo can
+#: name, so every sample an echo names has its genuine readings.
+ECHO_SPACING = 16
+
+
+@SETTINGS
+@given(
+    st.lists(
+        st.tuples(cycles, st.integers(1, 2), st.binary(min_size=6, max_size=6), st.integers(0, 15)),
+        min_size=1,
+        max_size=20,
+    )
+)
+def test_random_sensor_garbage_is_placed_by_the_sync_it_echoes(garbage: list[tuple]) -> None:
+    # A sensor frame replaced by a random payload with a correct CRC and alive counter and a
+    # random SYNC echo (15: none). Decoded first (a value out of its DBC range: RANGE); then the
+    # echo places it: in its own sample it meets the sensor-fault and plausibility checks; an
+    # echo of an earlier sample (which has its reading) is REPEATED; no echo, WRONG_SEQUENCE.
+    events: list[tuple] = []
+    for e in sorted(garbage):
+        if not events or e[0] >= events[-1][0] + ECHO_SPACING:
+            events.append(e)
+    by_cycle = {e[0]: e for e in events}
+    sent: dict[int, tuple[Frame, int]] = {}
+
+    def edit_a(n: int, frames: list[Frame]) -> list[Frame]:
+        if n not in by_cycle:
+            return frames
+        _, i, payload, echo = by_cycle[n]
+        cid, data = frames[i]
+        own = int(_core.wire_decode(cid, data)["SyncCounter"])
+        signal = wire.message(cid).get_signal_by_name("SyncCounter")
+        word = int.from_bytes(data[:2] + payload, "little")
+        word &= ~(((1 << signal.length) - 1) << signal.start)
+        word |= echo << signal.start
+        frame = (cid, _core.wire_protect(cid, data[1] & 0x0F, word.to_bytes(8, "little")))
+        sent[n] = (frame, own)
+        return [frame if k == i else f for k, f in enumerate(frames)]
+
+    with lockstep(edit=edit_a, keep_results=True) as a:
+        a.run(END)
+    check_invariants(a)
+    placed = {VERDICT[v] for v in ("ACCEPTED", "SENSOR_FAULT", "IMPLAUSIBLE")}
+    for n, i, _, echo in events:
+        (cid, data), own = sent[n]
+        try:
+            _core.wire_decode(cid, data)
+        except orthosis.FrameError:
+            expected = {VERDICT["RANGE"]}
+        else:
+            if echo == 15:
+                expected = {VERDICT["WRONG_SEQUENCE"]}
+            elif echo == own:
+                expected = placed
+            else:
+                expected = {VERDICT["REPEATED"]}
+        assert a.record.verdicts[n][i] in expected, (n, i, echo, own)
+
+    # A frame that was not placed is never used: without those frames the run is the same, bit
+    # for bit (a placed one, even invalid, makes its sample complete: it stays).
+    def edit_b(n: int, frames: list[Frame]) -> list[Frame]:
+        if n not in by_cycle:
+            return frames
+        i = by_cycle[n][1]
+        if a.record.verdicts[n][i] in placed:
+            return [sent[n][0] if k == i else f for k, f in enumerate(frames)]
+        return [f for k, f in enumerate(frames) if k != i]
+
+    with lockstep(edit=edit_b) as b:
+        b.run(END)
+    for name in ("id_nm", "grf_nm", "obs_nm", "command_nm", "limit_nm", "state", "fault"):
+        assert getattr(a.record, name) == getattr(b.record, name), name
 
 
 @settings(max_examples=400, deadline=None, derandomize=True)

@@ -1,10 +1,12 @@
 """The supervisor's latching, re-enable and self-check, the command shaper, and docs/safety.md.
 
 Lockstep runs of the rig (:mod:`hil.rig`) on the ``cop-step`` sit-to-stand with faults of its
-vocabulary (see tests/test_faults.py). The insole goes silent at 1.0 s for 50 ms: SAFE_STOP
-INSOLE_TIMEOUT at cycle 1009, the command at zero from cycle 1308 on, the inputs valid again from
-cycle 1050. Re-enable and e-stop frames come from the operator (``send=...``), right after the
-cycle's drive feedback.
+vocabulary (see tests/test_faults.py). The insole goes silent at 1.0 s for 50 ms: the ladder
+counts bad samples as they are stepped, a sample without its insole reading H cycles after its
+SYNC (the delay horizon, ``NodeConfig().delay_horizon_cycles``): SAFE_STOP INSOLE_TIMEOUT at
+cycle 1000 + 10 - 1 + H (1014 at H = 5), the command at zero 299 cycles later, the inputs valid
+again from sample 1050. Re-enable and e-stop frames come from the operator (``send=...``), right
+after the cycle's drive feedback.
 """
 
 from __future__ import annotations
@@ -21,7 +23,10 @@ K = MID_RISE
 V = {name: code for code, name in enumerate(orthosis.NodeCore.VERDICTS)}
 STATUS = wire.frame_id("EstimatorStatus")
 DRV, RE_ENABLE = wire.frame_id("DriveFeedback"), wire.frame_id("ReEnableRequest")
-STOP = K + 9
+#: The delay horizon: a lost reading is counted when its sample leaves it, H cycles late.
+H = orthosis.NodeConfig().delay_horizon_cycles
+SAFE_STOP_AFTER = orthosis.NodeConfig().to_dict()["safe_stop_after"]
+STOP = K + SAFE_STOP_AFTER - 1 + H
 ZERO = STOP + 299
 SELF_CHECK, STARTUP = 50, 250
 
@@ -101,14 +106,15 @@ def test_re_enable_while_an_input_is_still_bad_fails_the_self_check() -> None:
 
 
 def test_self_check_waits_for_the_ramp_to_end() -> None:
-    # A safe stop standing with a 300 ms static ramp (configured), re-enable 20 ms later: the
-    # self-check counts only cycles at zero command, so STANDBY comes 50 cycles after the ramp
-    # reached 0 (before issue 9's fix it came the cycle after: 1 cycle at zero).
+    # A safe stop standing with a 300 ms static ramp (configured), re-enable at 2130 (16 ms after
+    # the stop at H = 5): the self-check counts only cycles at zero command, so STANDBY comes 50
+    # cycles after the ramp reached 0 (before issue 9's fix it came the cycle after: 1 cycle at
+    # zero).
     rec = lockstep_record(
         "silence:insole@2.1s+20ms", re_enable(3, 2130), safe_stop_ramp_static_s=0.3
     )
     stop = rec.first("state", "SAFE_STOP")
-    assert stop == 2109
+    assert stop == 2100 + SAFE_STOP_AFTER - 1 + H < 2130
     c = rec.array("command_nm")
     assert c[stop - 1] != 0.0 and c[stop + 298] > 0.0 if c[stop - 1] > 0 else True
     zero = stop + int(np.nonzero(c[stop:] == 0.0)[0][0])
@@ -233,14 +239,18 @@ def test_a_drive_fault_stops_the_node_whatever_drive_frame_follows_it() -> None:
 
 
 def test_the_self_check_needs_50_consecutive_cycles_at_zero_command() -> None:
-    # Issue 9, defect 2: insole silent from cycle 1700 for 10 cycles, SAFE_STOP at 1709 from
-    # -7.4 N m, re-enable at 1712 while the 50 ms ramp still runs. The check counts only cycles
-    # whose previous command is zero: STANDBY exactly 50 cycles after the first zero command.
-    rec = lockstep_record("silence:insole@1.7s+10ms", re_enable(3, 1712))
-    assert rec.first("state", "SAFE_STOP") == 1709
-    assert rec.command_nm[1712] != 0.0
-    zero = next(n for n in range(1712, 2000) if rec.command_nm[n] == 0.0)
-    assert zero > 1712 + 4, "the ramp outlasts the re-enable"
-    assert rec.first("state", "STANDBY", 1712) == zero + SELF_CHECK
-    assert set(rec.state[1709 : zero + SELF_CHECK]) == {"SAFE_STOP"}
+    # Issue 9, defect 2: insole silent from cycle 1700 for 10 cycles (samples 1700..1709 lost),
+    # SAFE_STOP when the 10th leaves the horizon, at 1709 + H, from -7.6 N m; re-enable 3 cycles
+    # later while the 50 ms ramp still runs. The check counts only cycles whose previous command
+    # is zero: STANDBY exactly 50 cycles after the first zero command.
+    stop = 1700 + SAFE_STOP_AFTER - 1 + H
+    at = stop + 3
+    rec = lockstep_record("silence:insole@1.7s+10ms", re_enable(3, at))
+    assert rec.first("state", "SAFE_STOP") == stop
+    assert rec.command_nm[stop - 1] == pytest.approx(-7.6, abs=0.05)
+    assert rec.command_nm[at] != 0.0
+    zero = next(n for n in range(at, 2000) if rec.command_nm[n] == 0.0)
+    assert zero > at + 4, "the ramp outlasts the re-enable"
+    assert rec.first("state", "STANDBY", at) == zero + SELF_CHECK
+    assert set(rec.state[stop : zero + SELF_CHECK]) == {"SAFE_STOP"}
     assert set(rec.command_nm[zero : zero + SELF_CHECK]) == {0.0}
