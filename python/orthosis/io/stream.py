@@ -509,13 +509,7 @@ class RecordingStream:
     ) -> StreamBlock:
         n = int(k[-1] - k[0] + 1)
         pos = k - k[0]
-        samples = np.zeros((n, 6))
-        valid = np.zeros((n, 3), dtype=bool)
-        present = np.zeros(n, dtype=bool)
-        present[pos] = True
-        line = np.full(n, -1, dtype=np.int64)
-        line[pos] = lines
-        raw = np.full((len(pos), 6), np.nan)
+        raw = np.empty((len(pos), 6))  # every column is set below
         for j, (name, deg) in enumerate(self.angle_columns):
             raw[:, j] = np.radians(cols[name]) if deg else cols[name]
         if self.total_form:
@@ -554,17 +548,31 @@ class RecordingStream:
                         f"got {flags[i]!r}"
                     )
                 ok[:, j] &= flags == 1.0
-        samples[pos] = np.where(finite, raw, 0.0)
-        valid[pos] = ok
         extra = {}
-        for name in self.extra_columns:
-            e = np.full(n, np.nan)
-            e[pos] = cols[name]
-            extra[name] = e
+        if n == len(pos):
+            # No lost sample (the rows are the grid): the arrays as they are, without a scatter.
+            np.copyto(raw, 0.0, where=~finite)
+            samples, valid, lost, line = raw, ok, np.zeros(n, dtype=bool), lines
+            for name in self.extra_columns:
+                extra[name] = np.array(cols[name], dtype=np.float64)
+        else:
+            samples = np.zeros((n, 6))
+            valid = np.zeros((n, 3), dtype=bool)
+            present = np.zeros(n, dtype=bool)
+            present[pos] = True
+            lost = ~present
+            line = np.full(n, -1, dtype=np.int64)
+            line[pos] = lines
+            samples[pos] = np.where(finite, raw, 0.0)
+            valid[pos] = ok
+            for name in self.extra_columns:
+                e = np.full(n, np.nan)
+                e[pos] = cols[name]
+                extra[name] = e
         out = StreamBlock(
             samples=samples,
             valid=valid,
-            lost=~present,
+            lost=lost,
             index=np.arange(k[0], k[-1] + 1, dtype=np.int64),
             line=line,
             extra=extra,
