@@ -226,33 +226,135 @@ pub fn csv_bad_field_count(
     py.detach(|| -> std::io::Result<Option<u64>> {
         let mut f = std::fs::File::open(&path)?;
         let mut buf = vec![0u8; 1 << 22];
-        let mut line: u64 = 1;
-        let mut commas: u64 = 0;
-        let mut len: u64 = 0;
-        let mut last: u8 = 0;
+        let mut counter = FieldCounter::new(want);
         loop {
             let got = f.read(&mut buf)?;
             if got == 0 {
                 break;
             }
-            for &c in buf.get(..got).unwrap_or(&[]) {
-                if c == b'\n' {
-                    let stripped = len - u64::from(last == b'\r');
-                    if line > 1 && stripped > 0 && commas != want {
-                        return Ok(Some(line));
-                    }
-                    line += 1;
-                    commas = 0;
-                    len = 0;
-                    last = c;
-                } else {
-                    commas += u64::from(c == b',');
-                    len += 1;
-                    last = c;
-                }
+            if let Some(line) = counter.feed(buf.get(..got).unwrap_or(&[])) {
+                return Ok(Some(line));
             }
         }
-        Ok((len > 0 && commas != want).then_some(line))
+        Ok(counter.finish())
     })
     .map_err(|e| pyo3::exceptions::PyOSError::new_err(format!("{}: {e}", path.display())))
+}
+
+/// The state of [`csv_bad_field_count`] between the pieces of a file.
+struct FieldCounter {
+    want: u64,
+    /// The current line (1-based), its commas so far, its length so far, its last byte.
+    line: u64,
+    commas: u64,
+    len: u64,
+    last: u8,
+}
+
+impl FieldCounter {
+    fn new(want: u64) -> Self {
+        Self {
+            want,
+            line: 1,
+            commas: 0,
+            len: 0,
+            last: 0,
+        }
+    }
+
+    /// A line end: the line's verdict (its number if its count is wrong), then the next line.
+    fn end_line(&mut self) -> Option<u64> {
+        let stripped = self.len - u64::from(self.last == b'\r');
+        if self.line > 1 && stripped > 0 && self.commas != self.want {
+            return Some(self.line);
+        }
+        self.line += 1;
+        self.commas = 0;
+        self.len = 0;
+        self.last = b'\n';
+        None
+    }
+
+    /// The next bytes of the file: line ends found by memchr, the commas of each line counted
+    /// (a loop the compiler vectorizes).
+    fn feed(&mut self, data: &[u8]) -> Option<u64> {
+        let mut start = 0;
+        for nl in memchr::memchr_iter(b'\n', data) {
+            let part = data.get(start..nl).unwrap_or(&[]);
+            self.add(part);
+            if let Some(line) = self.end_line() {
+                return Some(line);
+            }
+            start = nl + 1;
+        }
+        self.add(data.get(start..).unwrap_or(&[]));
+        None
+    }
+
+    /// Bytes of the current line (no line end among them).
+    fn add(&mut self, part: &[u8]) {
+        if let Some(&c) = part.last() {
+            self.last = c;
+        }
+        self.commas += part.iter().map(|&c| u64::from(c == b',')).sum::<u64>();
+        self.len += part.len() as u64;
+    }
+
+    /// The end of the file: a last line without a line end is checked whatever its length.
+    fn finish(&self) -> Option<u64> {
+        (self.len > 0 && self.commas != self.want).then_some(self.line)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::FieldCounter;
+
+    /// The byte-by-byte rule the bit masks must follow.
+    fn reference(data: &[u8], want: u64) -> Option<u64> {
+        let (mut line, mut commas, mut len, mut last) = (1u64, 0u64, 0u64, 0u8);
+        for &c in data {
+            if c == b'\n' {
+                let stripped = len - u64::from(last == b'\r');
+                if line > 1 && stripped > 0 && commas != want {
+                    return Some(line);
+                }
+                line += 1;
+                commas = 0;
+                len = 0;
+                last = c;
+            } else {
+                commas += u64::from(c == b',');
+                len += 1;
+                last = c;
+            }
+        }
+        (len > 0 && commas != want).then_some(line)
+    }
+
+    #[test]
+    fn masks_agree_with_the_byte_rule() {
+        let mut seed = 0x2545_f491_4f6c_dd1du64;
+        for trial in 0..3000 {
+            let n = (trial % 300) + 1;
+            let mut data = Vec::with_capacity(n);
+            for _ in 0..n {
+                seed ^= seed << 13;
+                seed ^= seed >> 7;
+                seed ^= seed << 17;
+                data.push([b'1', b',', b'\n', b'\r', b'.', b','][(seed % 6) as usize]);
+            }
+            for split in [n / 3, n / 2, n] {
+                let mut c = FieldCounter::new(2);
+                let (a, b) = data.split_at(split);
+                let got = c.feed(a).or_else(|| c.feed(b)).or_else(|| c.finish());
+                assert_eq!(
+                    got,
+                    reference(&data, 2),
+                    "{:?}",
+                    String::from_utf8_lossy(&data)
+                );
+            }
+        }
+    }
 }
