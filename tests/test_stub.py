@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import ast
 import inspect
+import os
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -34,6 +35,16 @@ ALIASES: dict[str, ast.expr] = {
     and ast.unparse(node.annotation) == "TypeAlias"
     and node.value is not None
 }
+
+
+def _write_csv_to_devnull() -> int:
+    fd = os.open(os.devnull, os.O_WRONLY)
+    try:
+        return _core.write_csv(fd, [np.array([0.5]), np.array([1], dtype=np.int8)])
+    finally:
+        os.close(fd)
+
+
 CLASSES: dict[str, ast.ClassDef] = {n.name: n for n in TREE.body if isinstance(n, ast.ClassDef)}
 FUNCTIONS: dict[str, ast.FunctionDef] = {
     n.name: n for n in TREE.body if isinstance(n, ast.FunctionDef)
@@ -279,6 +290,9 @@ CALLS: dict[str, Callable[[dict[str, Any]], Any]] = {
     "NodeCore.sample_counts": lambda o: o["NodeCore"].sample_counts(),
     "E2eState.reset": lambda o: o["E2eState"].reset(),
     "E2eState.check": lambda o: o["E2eState"].check(0x010, DATA),
+    "format_csv": lambda o: _core.format_csv([np.array([0.5, 1e16]), np.array([True, False])]),
+    "write_csv": lambda o: _write_csv_to_devnull(),
+    "csv_bad_field_count": lambda o: _core.csv_bad_field_count(STUB, 0),
     "wire_crc8": lambda o: _core.wire_crc8(b"123456789"),
     "wire_e2e_crc": lambda o: _core.wire_e2e_crc(0x010, DATA),
     "wire_protect": lambda o: _core.wire_protect(0x010, 0, bytes(8)),

@@ -8,6 +8,7 @@ angles from the horizontal (paper Fig. 1); the encoders give the ankle angle ``p
 flexion ``kappa = phi1 - phi2``. Torques ``u = [M_A, M_K]`` in N m, ``M_K > 0`` extends the knee.
 """
 
+import os
 from inspect import Signature
 from typing import Any, ClassVar, Literal, Self, TypeAlias, final
 
@@ -31,6 +32,8 @@ __all__ = [
     "NodeCore",
     "Svf",
     "__version__",
+    "csv_bad_field_count",
+    "format_csv",
     "wire_alive_counter",
     "wire_crc8",
     "wire_decode",
@@ -43,6 +46,7 @@ __all__ = [
     "wire_frame_name",
     "wire_frames",
     "wire_protect",
+    "write_csv",
 ]
 
 __version__: str
@@ -542,6 +546,9 @@ WIRE_BIT_RATE_BPS: int
 WIRE_PROTOCOL_VERSION: int
 WIRE_RE_ENABLE_KEY: int
 
+def format_csv(columns: list[NDArray[Any]]) -> bytes: ...
+def write_csv(fd: int, columns: list[NDArray[Any]]) -> int: ...
+def csv_bad_field_count(path: str | os.PathLike[str], want: int) -> int | None: ...
 def wire_crc8(data: bytes | bytearray) -> int: ...
 def wire_e2e_crc(data_id: int, data: bytes | bytearray) -> int: ...
 def wire_protect(data_id: int, counter: int, data: bytes | bytearray) -> bytes: ...
