@@ -115,7 +115,6 @@ LATENCY_FIGURES: frozenset[str] = frozenset(
         "encoder_constant_latency_2ms",
         "reorder_5_percent",
         "encoder_repeated",
-        "encoder_stuck_counter",
     }
 )
 
@@ -630,9 +629,9 @@ def render(f: dict[str, Any]) -> str:
             "sample time: every reading goes into the sample whose SYNC it echoes "
             "(`SyncCounter`); a second reading of a sample is REPEATED, one of a sample stepped "
             "without it or older than H LATE, one echoing no SYNC of the last 15 cycles "
-            "WRONG_SEQUENCE; the drive feedback (not part of a sample) keeps the E2E sequence "
-            "check and its alive counter as a clock: LATE when more than "
-            "max(max_frame_age_cycles, H) cycles behind",
+            "WRONG_SEQUENCE, one repeating the last placed frame's alive counter REPEATED; the "
+            "drive feedback (not part of a sample) keeps the E2E sequence check and is as old "
+            "as the command it echoes: LATE when more than max(max_frame_age_cycles, H) cycles",
             "within H a delayed or reordered reading is put back in order: latency only, no "
             "fault, no estimate changes (the command holds while its sample waits); a constant "
             "latency within H is no fault; beyond H the sample is stepped without the reading "
@@ -652,16 +651,15 @@ def render(f: dict[str, Any]) -> str:
             + "<br>every encoder frame sent twice: "
             + _absorbed(f["encoder_repeated"])
             + "<br>stuck alive counter (readings and echo fresh): "
-            + _absorbed(f["encoder_stuck_counter"])
+            + _stop(f["encoder_stuck_counter"])
             + "<br>drive feedback 9 ms late from 1.0 s: "
             + _stop(f["drive_delay_9ms"]),
-            "the 4-bit echo names a SYNC modulo 15: a reading 15 or more cycles old is taken "
-            "for a newer sample's; every such case follows at least 14 lost samples in a row, "
-            "so the ladder has latched SAFE_STOP first as long as "
-            f"safe_stop_after <= 14 (it is {stop}); the drive's counter clock reads ages of 1 to "
-            "7 cycles only: a drive feedback 8 to 14 cycles late is not LATE (at H >= 7 none is), "
-            "only the gap when the delay starts counts; a latency within H costs up to H ms of "
-            "command delay",
+            "a sensor frame repeating the alive counter of its input's last placed frame is "
+            "REPEATED, so a sender stuck at its last frame is never taken for fresh (its 4-bit "
+            "echo alone would name a newer sample every 15 cycles); a late frame with that "
+            "counter is REPEATED rather than LATE (both are rejected); the drive feedback is as "
+            "old as the command it echoes (LastCommandCounter), LATE beyond H up to 14 cycles; a "
+            "latency within H costs up to H ms of command delay",
         ),
         (
             "H4 Frames from the wrong sender",

@@ -383,7 +383,11 @@ def test_a_delay_beyond_the_horizon_is_late_and_stops_like_a_timeout() -> None:
     # (stepped without it). Stale angles are never used as current: each one is LATE.
     rec = run(f"delay={H + 1}ms:encoder@1s", cycles=K + 100)
     late = [n for n in range(K, K + 100) if V["LATE"] in rec.verdicts[n]]
-    assert late == list(range(K + H + 1, K + 100))
+    repeated = [n for n in range(K, K + 100) if V["REPEATED"] in rec.verdicts[n]]
+    # No reading is placed after K - 1: a late frame whose alive counter is that last placed
+    # frame's (every 15th) is a repetition, the others are LATE; every one is rejected.
+    assert sorted(late + repeated) == list(range(K + H + 1, K + 100))
+    assert repeated == [n for n in range(K + H + 1, K + 100) if (n - H - 1 - (K - 1)) % 15 == 0]
     st = by_sample(rec)
     assert all(st[s][:2] == (False, (False, False, True)) for s in range(K, K + 100 - H))
     assert_ladder(rec, K, "ENCODER_TIMEOUT", H)
@@ -451,40 +455,33 @@ def test_reordered_pair_is_put_back_in_order() -> None:
     assert set(rec.state[K:]) == {"ASSIST"}
 
 
-def test_a_stuck_alive_counter_alone_changes_nothing() -> None:
+def test_a_stuck_alive_counter_is_repetition_and_stops() -> None:
     # The encoder's alive counter stays at that of its frame of K - 1 while its readings and its
-    # SYNC echo stay fresh. A sensor frame's counter sequence is not judged (the echo says the
-    # sample; the counter must only be valid): nothing is rejected, no estimate changes.
+    # SYNC echo stay fresh. A sensor frame whose alive counter repeats the last placed frame's is
+    # a repetition (a stuck sender), whatever its SYNC echo: REPEATED from K on, the samples lose
+    # their encoder reading and the ladder counts them (INVALID) as they leave the horizon.
     rec = run("freeze:encoder@999ms", cycles=K + 100)
-    assert all(v == [0, 0, 0] for v in rec.verdicts)
-    assert same_estimates(rec, clean(), K + 100)
+    assert all(rec.verdicts[n][AT[ENC]] == V["REPEATED"] for n in range(K, K + 100))
+    assert all(v == [0, 0, 0] for v in rec.verdicts[:K])
+    assert_ladder(rec, K, "ENCODER_INVALID", H)
 
 
 def test_a_stuck_sender_repeating_its_last_frame_is_repetition_and_stops() -> None:
-    # The encoder sends its frame of K - 1 again (the same bytes: the same SYNC echo) in every
-    # cycle from K on: a second reading of sample K - 1, REPEATED, and the samples from K on
-    # lose their encoder reading: the ladder counts them as they leave the horizon.
+    # The encoder sends its frame of K - 1 again (the same bytes: the same SYNC echo and alive
+    # counter) in every cycle from K on: REPEATED in every cycle. Its 4-bit echo names the SYNC
+    # of K - 1 + 15 as well, but its alive counter repeats the last placed frame's, so it is
+    # never taken for a fresh reading (before the alive-counter check it was, every 15 cycles).
     stale = genuine()[K - 1][AT[ENC]]
 
     def stuck(n: int, frames: list[Frame]) -> list[Frame]:
         return [stale if n >= K and f[0] == ENC else f for f in frames]
 
     rec = run(cycles=K + 100, edit=stuck)
-    # The 4-bit echo names the SYNC of K - 1 + 15 as well: in that cycle (and every 15 after)
-    # the stale frame is the reading of the sample being taken. By then the samples K .. K + 13
-    # are lost, more than SAFE_STOP_AFTER in a row: the safe stop has latched before that sample
-    # is stepped, so the stale reading never reaches the command.
-    alias = K - 1 + COUNTER_PERIOD
     rep = [n for n in range(K, K + 100) if rec.verdicts[n][AT[ENC]] == V["REPEATED"]]
-    assert rep == [n for n in range(K, K + 100) if (n - alias) % COUNTER_PERIOD != 0]
+    assert rep == list(range(K, K + 100))
     st = by_sample(rec)
-    assert all(not st[s][0] for s in range(K, alias)) and st[alias][0]
-    stop = K + SAFE_STOP_AFTER - 1 + H
-    assert rec.sample.index(alias) > stop
-    # The cause of a lost sample is the worst of the frames of its input that could not be
-    # placed since the last lost sample was stepped: REPEATED (INVALID), but in the alias cycle
-    # the frame was placed (at H = 5 that is the safe-stop cycle): no frame, a TIMEOUT.
-    assert_ladder(rec, K, "ENCODER_TIMEOUT" if stop == alias else "ENCODER_INVALID", H)
+    assert not any(st[s][0] for s in range(K, K + 100 - H))
+    assert_ladder(rec, K, "ENCODER_INVALID", H)
 
 
 def test_invalid_counter_15_is_rejected() -> None:
@@ -857,10 +854,12 @@ def test_every_corrupted_frame_is_rejected() -> None:
         (f"delay={H + 1}ms:encoder@1.0s", K + 3 + H, K + 9 + H, "ENCODER_TIMEOUT"),
         # the drive feedback is judged per cycle
         ("drop:drive@1.0s", K + 3, K + 9, "DRIVE_TIMEOUT"),
-        # inside the horizon a delay is latency only; a stuck alive counter alone is no fault
+        # a stuck alive counter is a repetition: the readings from the frame after the frozen
+        # one (K + 1) are lost
+        ("freeze:encoder@1.0s", K + 4 + H, K + 10 + H, "ENCODER_INVALID"),
+        # inside the horizon a delay is latency only
         ("delay=2ms:encoder@1.0s", None, None, None),
         (f"delay={H}ms:encoder@1.0s", None, None, None),
-        ("freeze:encoder@1.0s", None, None, None),
         ("repeat:encoder@1.0s+5ms", None, None, None),
         ("reorder:encoder@1.0s+1ms", None, None, None),
         ("insert:encoder@1.0s+1ms", None, None, None),

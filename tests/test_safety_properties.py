@@ -309,8 +309,12 @@ def test_random_sensor_garbage_with_valid_protection(garbage: list[tuple]) -> No
         rig.run(END)
     check_invariants(rig)
     allowed = {VERDICT[v] for v in ("ACCEPTED", "RANGE", "SENSOR_FAULT", "IMPLAUSIBLE")}
+    # The drive's frame is as old as the command it echoes (LastCommandCounter): a random echo
+    # may name an old one, LATE (the drive has not taken the recent commands).
+    drive_allowed = allowed | {VERDICT["LATE"]}
     for n, i, _ in garbage:
-        assert rig.record.verdicts[n][i] in allowed
+        ok = drive_allowed if i == 0 else allowed  # the plant sends its drive feedback first
+        assert rig.record.verdicts[n][i] in ok
 
 
 #: Cycles between two garbage frames of the echo test: more than the 15 samples an echo can

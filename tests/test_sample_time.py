@@ -76,7 +76,8 @@ def test_a_delay_beyond_the_horizon_loses_the_samples_and_stops_h_cycles_later()
     # 10 ms > H: from 1 s every encoder reading comes after its sample has left the horizon.
     res = _run("delay=10ms:encoder@1s")
     doc = res.to_json()
-    assert doc["samples"]["late_rejected"] > 1900 and doc["samples"]["lost"] > 1900
+    # LATE, but every 15th: its alive counter repeats the last placed frame's (a repetition)
+    assert doc["samples"]["late_rejected"] > 1800 and doc["samples"]["lost"] > 1900
     assert doc["faults_raised"] == ["ENCODER_TIMEOUT"]
     state = list(res.history["state"])
     # The last reading before the delay is sample 999 (it arrives at 1009, too late: the

@@ -809,3 +809,82 @@ fn the_readings_of_a_late_sync_are_late_and_its_sample_does_not_hold_the_others_
     assert_eq!(node.sample_counts().lost, 1);
     assert_eq!(node.supervisor().state(), EstimatorState::Assist);
 }
+
+#[test]
+fn a_stuck_sensor_repeating_its_last_frame_is_repeated_for_ever() {
+    // Every encoder frame from cycle 400 on is the frame of cycle 399 again: its SYNC echo names
+    // sample 384 + 15 k every 15 cycles, so only its repeated alive counter tells it is stale.
+    // Before: accepted as fresh every 15 cycles (with safe_stop_after >= 15 no stop at all).
+    let mut cfg = moving_config();
+    cfg.supervisor.safe_stop_after = 20;
+    let mut node = Node::new(cfg).unwrap();
+    let stuck = moving_frames(399)[0];
+    let mut accepted_after = 0;
+    for n in 0..700u64 {
+        let f = moving_frames(n);
+        let enc = if n >= 400 { stuck } else { f[0] };
+        let rx = [
+            rx_frame(JOINT_ENCODER_ID, &enc),
+            rx_frame(INSOLE_ID, &f[1]),
+            rx_frame(DRIVE_FEEDBACK_ID, &f[2]),
+        ];
+        let mut v = [Verdict::Overflow; 3];
+        node.cycle(n, &rx, &mut v, 5.0, false);
+        if n >= 400 {
+            assert_eq!(v[0], Verdict::Repeated, "cycle {n}");
+            accepted_after += usize::from(v[0] == Verdict::Accepted);
+        }
+    }
+    assert_eq!(accepted_after, 0);
+    assert_eq!(node.supervisor().state(), EstimatorState::SafeStop);
+    assert_eq!(node.supervisor().fault(), FaultCode::EncoderInvalid);
+}
+
+#[test]
+fn a_drive_frame_is_late_by_the_command_it_echoes_up_to_fourteen_cycles() {
+    // The drive echoes the last command it took (LastCommandCounter = that SYNC's counter): a
+    // drive frame is as old as that command, and older than the horizon is LATE, for any H.
+    use orthosis_estimator::wire::DriveFeedback;
+    for h in [5u8, 8] {
+        let mut cfg = moving_config();
+        cfg.delay_horizon_cycles = h;
+        for lag in [u64::from(h), u64::from(h) + 1, 14] {
+            let mut node = Node::new(cfg).unwrap();
+            let mut last = Verdict::Overflow;
+            for n in 0..400u64 {
+                let f = moving_frames(n);
+                // from cycle 300 the drive has taken only the command of `lag` cycles ago
+                let took = if n >= 300 { n - lag } else { n };
+                let drv = DriveFeedback {
+                    state: DriveState::Enabled,
+                    motor_torque_nm: 0.0,
+                    last_command_counter: Some(counter(took)),
+                }
+                .encode(counter(n))
+                .unwrap()
+                .data;
+                let rx = [
+                    rx_frame(JOINT_ENCODER_ID, &f[0]),
+                    rx_frame(INSOLE_ID, &f[1]),
+                    rx_frame(DRIVE_FEEDBACK_ID, &drv),
+                ];
+                let mut v = [Verdict::Overflow; 3];
+                node.cycle(n, &rx, &mut v, 5.0, false);
+                last = v[2];
+            }
+            let want = if lag <= u64::from(h) {
+                Verdict::Accepted
+            } else {
+                Verdict::Late
+            };
+            assert_eq!(last, want, "H {h}, the drive {lag} cycles behind");
+            if want == Verdict::Late {
+                assert_eq!(
+                    node.supervisor().fault(),
+                    FaultCode::DriveTimeout,
+                    "H {h} lag {lag}"
+                );
+            }
+        }
+    }
+}

@@ -1,7 +1,7 @@
 //! The per-cycle call: stepping the samples that are complete or leave the delay horizon, the
 //! divergence gates, supervision, the assist law and the command shaping, and the transmit frames.
 
-use super::rx::{input_cause, CounterClock, Pending};
+use super::rx::{input_cause, Pending};
 use super::samples::{
     InputBuffer, SampleCounts, SteppedLog, SteppedSample, SyncRing, MAX_STEPS_PER_CYCLE,
 };
@@ -60,7 +60,6 @@ impl Node {
             rx_estop: E2eState::default(),
             rx_limit: E2eState::default(),
             rx_re_enable: E2eState::default(),
-            clock_drive: CounterClock::EMPTY,
             sync: SyncRing::EMPTY,
             encoder_buf: InputBuffer::EMPTY,
             insole_buf: InputBuffer::EMPTY,

@@ -34,7 +34,6 @@ use crate::wire::{
     AliveCounter, CommandMode, E2eState, EstimatorState, FaultCode, Insole, JointEncoder, FRAME_LEN,
 };
 use crate::Vector2;
-use rx::CounterClock;
 use samples::{InputBuffer, SteppedLog, SyncRing};
 
 /// Frames processed per cycle at most; further frames are rejected as [`Verdict::Overflow`].
@@ -187,7 +186,6 @@ pub struct Node {
     rx_estop: E2eState,
     rx_limit: E2eState,
     rx_re_enable: E2eState,
-    clock_drive: CounterClock,
     sync: SyncRing,
     encoder_buf: InputBuffer<JointEncoder>,
     insole_buf: InputBuffer<Insole>,

@@ -57,72 +57,6 @@ pub(super) fn worse(a: Option<Verdict>, b: Verdict) -> Option<Verdict> {
     }
 }
 
-/// Age of a periodic sender's frames in cycles, from its alive counter.
-///
-/// A sender of a periodic frame sends one frame per cycle, so its counter is
-/// `(c0 + sending cycle) mod 15` for a constant `c0`; a lost, delayed or inserted frame does not
-/// change `c0`. The offset `(counter - cycle) mod 15` of each frame that passed the E2E check
-/// votes for `c0` (the votes halve every [`Self::HALVE_EVERY`] frames, so the reference follows
-/// a slow drift); a frame whose offset is behind the reference by 1..=7 is that many cycles
-/// old. A frame ahead of it (an inserted one) counts as on time, and so does every frame while
-/// no offset holds the majority of the votes (a sender and the node not yet in step).
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub(super) struct CounterClock {
-    votes: [u16; 15],
-    total: u16,
-    frames: u16,
-    reference: Option<u8>,
-}
-
-impl CounterClock {
-    pub(super) const EMPTY: Self = Self {
-        votes: [0; 15],
-        total: 0,
-        frames: 0,
-        reference: None,
-    };
-    const HALVE_EVERY: u16 = 32;
-
-    /// Votes with a frame of `counter` received in `cycle`; returns its age (cycles).
-    fn age(&mut self, cycle: u64, counter: AliveCounter) -> u8 {
-        let modulus = u64::from(AliveCounter::MODULUS);
-        let offset = ((u64::from(counter.get()) + modulus - cycle % modulus) % modulus) as u8;
-        if let Some(v) = self.votes.get_mut(usize::from(offset)) {
-            *v = v.saturating_add(1);
-        }
-        self.total = self.total.saturating_add(1);
-        self.frames = self.frames.saturating_add(1);
-        if self.frames >= Self::HALVE_EVERY {
-            let mut total = 0u16;
-            for v in &mut self.votes {
-                *v /= 2;
-                total = total.saturating_add(*v);
-            }
-            self.total = total;
-            self.frames = 0;
-        }
-        let votes = |i: u8| self.votes.get(usize::from(i)).copied().unwrap_or(0);
-        // Only the bin just incremented can overtake the reference (halving keeps the order;
-        // a tie keeps the reference).
-        let reference = match self.reference {
-            Some(r) if votes(offset) <= votes(r) => r,
-            _ => offset,
-        };
-        self.reference = Some(reference);
-        // Judge only against a reference that holds the majority of the votes: while a sender
-        // and the node are not yet in step (a start-up backlog, a stall), no frame is late.
-        if 2 * u32::from(votes(reference)) <= u32::from(self.total) {
-            return 0;
-        }
-        let age = (reference + AliveCounter::MODULUS - offset) % AliveCounter::MODULUS;
-        if age <= AliveCounter::MODULUS / 2 {
-            age
-        } else {
-            0
-        }
-    }
-}
-
 /// The cause an input was invalid this cycle, or `None` when it was valid: no frame is a
 /// timeout; the worst verdict of the cycle's frames says implausible or otherwise invalid (an
 /// accepted frame of an input that is nevertheless invalid reports a sensor fault).
@@ -188,21 +122,28 @@ impl Node {
             Ok(DRIVE_FEEDBACK_ID) => {
                 let v = match Self::check::<DriveFeedback>(&mut self.rx_drive, f) {
                     Err(v) => v,
-                    Ok((d, counter)) => {
+                    Ok((d, _)) => {
                         // The drive's state is not part of a sample: a frame is its newest
-                        // state as long as it is no older than the delay horizon (or the
-                        // configured floor), else LATE (its own timeout then counts).
-                        let max_age = self
-                            .cfg
-                            .supervisor
-                            .max_frame_age_cycles
-                            .max(self.cfg.delay_horizon_cycles);
-                        if self.clock_drive.age(cycle, counter) > max_age {
-                            Verdict::Late
-                        } else {
+                        // state while the command it last took (LastCommandCounter, the SYNC
+                        // it echoes) is no older than the delay horizon (or the configured
+                        // floor); else LATE (its own timeout then counts). Before it took any
+                        // command its state is current.
+                        let max_age = u64::from(
+                            self.cfg
+                                .supervisor
+                                .max_frame_age_cycles
+                                .max(self.cfg.delay_horizon_cycles),
+                        );
+                        let age = match d.last_command_counter {
+                            None => Some(0),
+                            Some(c) => self.sync.sample_of(cycle, c).map(|(s, _)| cycle - s),
+                        };
+                        if age.is_some_and(|a| a <= max_age) {
                             p.drive_fault |= d.state == DriveState::Fault;
                             p.drive = Some(d);
                             Verdict::Accepted
+                        } else {
+                            Verdict::Late
                         }
                     }
                 };
@@ -243,20 +184,23 @@ impl Node {
     /// counter. The alive counter's sequence is not judged for sensor frames: the SYNC counter
     /// they echo says which sample they belong to, so a reordered frame is put back in order and
     /// a second frame for a sample is REPEATED.
-    fn check_sensor<F: WireFrame>(f: &RxFrame<'_>) -> Result<F, Verdict> {
+    fn check_sensor<F: WireFrame>(f: &RxFrame<'_>) -> Result<(F, u8), Verdict> {
         let id16 = u16::try_from(f.id).map_err(|_| Verdict::UnknownId)?;
         let frame: &[u8; FRAME_LEN] = f.data.try_into().map_err(|_| Verdict::Length)?;
         let [crc, status, ..] = *frame;
         if e2e_crc(id16, frame) != crc {
             return Err(Verdict::Crc);
         }
-        if AliveCounter::new(status & 0x0F).is_none() {
+        let alive = status & 0x0F;
+        if AliveCounter::new(alive).is_none() {
             return Err(Verdict::InvalidCounter);
         }
-        F::decode(f.id, FRAME_LEN as u8, f.data).map_err(|e| match e {
-            DecodeError::UnknownId { .. } => Verdict::UnknownId,
-            _ => Verdict::Range,
-        })
+        F::decode(f.id, FRAME_LEN as u8, f.data)
+            .map(|frame| (frame, alive))
+            .map_err(|e| match e {
+                DecodeError::UnknownId { .. } => Verdict::UnknownId,
+                _ => Verdict::Range,
+            })
     }
 
     /// The sample a sensor reading echoing SYNC `counter` belongs to, received in `cycle`:
@@ -289,10 +233,15 @@ impl Node {
     }
 
     fn classify_encoder(&mut self, cycle: u64, f: &RxFrame<'_>) -> Verdict {
-        let e = match Self::check_sensor::<JointEncoder>(f) {
+        let (e, alive) = match Self::check_sensor::<JointEncoder>(f) {
             Err(v) => return v,
-            Ok(e) => e,
+            Ok(x) => x,
         };
+        // A sender repeating its last frame (a stuck sensor) repeats its alive counter: the
+        // 4-bit SYNC echo alone would take it as fresh again 15 cycles later.
+        if self.encoder_buf.last_alive == Some(alive) {
+            return Verdict::Repeated;
+        }
         let s = match self.place(cycle, e.sync_counter, |s| self.encoder_buf.get(s).is_some()) {
             Err(v) => return v,
             Ok(s) => s,
@@ -308,6 +257,7 @@ impl Node {
             Verdict::Accepted
         };
         self.encoder_buf.put(s, e, verdict);
+        self.encoder_buf.last_alive = Some(alive);
         verdict
     }
 
@@ -325,10 +275,13 @@ impl Node {
     }
 
     fn classify_insole(&mut self, cycle: u64, f: &RxFrame<'_>) -> Verdict {
-        let i = match Self::check_sensor::<Insole>(f) {
+        let (i, alive) = match Self::check_sensor::<Insole>(f) {
             Err(v) => return v,
-            Ok(i) => i,
+            Ok(x) => x,
         };
+        if self.insole_buf.last_alive == Some(alive) {
+            return Verdict::Repeated;
+        }
         let s = match self.place(cycle, i.sync_counter, |s| self.insole_buf.get(s).is_some()) {
             Err(v) => return v,
             Ok(s) => s,
@@ -345,6 +298,7 @@ impl Node {
             Verdict::Accepted
         };
         self.insole_buf.put(s, i, verdict);
+        self.insole_buf.last_alive = Some(alive);
         verdict
     }
 }

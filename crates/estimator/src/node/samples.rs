@@ -84,12 +84,15 @@ pub(super) struct InputBuffer<T: Copy> {
     /// The worst verdict of this input's frames that could not be placed in a sample (CRC,
     /// range, late, ...) since the input was last lost: the cause of the next lost sample.
     pub(super) unplaced: Option<Verdict>,
+    /// The alive counter of the last frame placed (a frame repeating it is REPEATED).
+    pub(super) last_alive: Option<u8>,
 }
 
 impl<T: Copy> InputBuffer<T> {
     pub(super) const EMPTY: Self = Self {
         slots: [None; SLOTS],
         unplaced: None,
+        last_alive: None,
     };
 
     /// The reading of `sample`, if buffered.
