@@ -132,15 +132,15 @@ def dangling(text: str, note: str) -> list[str]:
 
 
 def tracked_files() -> list[Path]:
-    """Return the files git tracks (skip the test outside a git checkout)."""
+    """Return the files git tracks (the tests run from a checkout: anything else fails)."""
     if shutil.which("git") is None:
-        pytest.skip("git is not installed")
+        pytest.fail("git is not installed: the citations are checked over the files git tracks")
     try:
         out = subprocess.run(
             ["git", "ls-files", "-z"], cwd=ROOT, check=True, capture_output=True
         ).stdout
     except subprocess.CalledProcessError:
-        pytest.skip("not a git checkout")
+        pytest.fail(f"{ROOT} is not a git checkout: the citations are checked over its files")
     return [ROOT / p for p in out.decode("utf-8", "surrogateescape").split("\0") if p]
 
 
