@@ -192,11 +192,8 @@ impl Node {
         // Step every sample that is complete, or leaves the delay horizon, in sample order.
         let horizon = u64::from(self.cfg.delay_horizon_cycles);
         self.stepped.clear();
-        self.peak = (
-            self.health.encoder,
-            self.health.insole,
-            self.health.estimate,
-        );
+        // The longest runs reached by this cycle's steps (their values after each step).
+        self.peak = (InputHealth::OK, InputHealth::OK, InputHealth::OK);
         let mut divergence = false;
         let mut newest: Option<Step> = None;
         for _ in 0..MAX_STEPS_PER_CYCLE {
@@ -248,10 +245,13 @@ impl Node {
         h.calibrating = self.estimator.calibrating();
         // The supervisor judges the cycle by the longest run of bad samples it saw: a cycle that
         // steps a run of lost samples and then the first good one must not hide the run.
+        // A cycle that steps no sample keeps the runs as they were.
         let mut health = *h;
-        health.encoder = self.peak.0;
-        health.insole = self.peak.1;
-        health.estimate = self.peak.2;
+        if samples_stepped > 0 {
+            health.encoder = self.peak.0;
+            health.insole = self.peak.1;
+            health.estimate = self.peak.2;
+        }
         if let Some(id) = p.re_enable {
             // acknowledged in the status frame once the self-check has passed
             self.re_enable_pending = id;
