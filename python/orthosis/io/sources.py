@@ -13,7 +13,7 @@ from __future__ import annotations
 import csv
 import io
 import math
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -111,16 +111,38 @@ def _check_tail(path: Path) -> None:
             )
 
 
-def _check_field_counts(path: Path, names: list[str]) -> None:
+def _check_field_counts(path: Path, names: list[str]) -> Callable[[], None]:
     """Every non-blank line has as many fields as the header (polars pads a short row with nulls).
 
-    The core counts the separators per line (one pass, without the GIL); a mismatch is then located
-    exactly by the csv module.
+    The core counts the separators per line (one pass over the file, without the GIL) in a thread
+    while the caller goes on (importing polars: the pass is then off the critical path); the
+    returned function waits for the verdict and raises on a mismatch, located exactly by the csv
+    module.
     """
+    import threading
+
     from orthosis._core import csv_bad_field_count
 
-    if csv_bad_field_count(path, len(names) - 1) is not None:
-        raise _locate_bad_cell(path, names)
+    verdict: list[BaseException | int | None] = []
+
+    def count() -> None:
+        try:
+            verdict.append(csv_bad_field_count(path, len(names) - 1))
+        except BaseException as exc:  # handed to the caller
+            verdict.append(exc)
+
+    worker = threading.Thread(target=count, name="orthosis-field-count", daemon=True)
+    worker.start()
+
+    def wait() -> None:
+        worker.join()
+        result = verdict[0]
+        if isinstance(result, BaseException):
+            raise result
+        if result is not None:
+            raise _locate_bad_cell(path, names)
+
+    return wait
 
 
 def _locate_bad_cell(path: Path, names: list[str]) -> ShapeError:
@@ -160,12 +182,13 @@ def csv_source(path: Path, *, block_rows: int = BLOCK_ROWS) -> Source:
     Source
         Its blocks, read on demand.
     """
-    import polars as pl
-
     path = Path(path)
     names = _header(path)
     _check_tail(path)
-    _check_field_counts(path, names)
+    fields_checked = _check_field_counts(path, names)
+    import polars as pl
+
+    fields_checked()
 
     schema = {n: pl.Float64 for n in names}
 

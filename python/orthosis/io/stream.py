@@ -350,7 +350,8 @@ class RecordingStream:
         if np.all(steps >= 1) and np.all(np.abs(d - steps * dt) <= JITTER_FRACTION * dt):
             k = np.concatenate(([0.0], np.cumsum(steps)))
             if k[-1] >= 2:
-                slope = float(np.polyfit(k, t, 1)[0])
+                kc, tc = k - k.mean(), t - t.mean()
+                slope = float((kc * tc).sum() / (kc * kc).sum())  # not np.dot: see _rate
                 if abs(slope - dt) < 0.05 * dt:
                     dt = _snap(slope)
         return dt, float(t[0])
@@ -464,6 +465,12 @@ class RecordingStream:
     def _rows(self) -> Iterator[Block]:
         block: Block | None = self._first
         while block is not None:
+            if not self._slow:
+                # Nothing is held back: the block goes on before the next one is parsed (that
+                # parse would otherwise delay the first estimate).
+                yield block
+                block = self._next_raw()
+                continue
             nxt = self._next_raw()
             yield self._hold_back(block, final=nxt is None)
             block = nxt
