@@ -5,7 +5,9 @@ For 600,000 and 3,600,000 rows (the noise scenario's 1 kHz sensors repeated, the
 before ``import orthosis.cli``, so the imports count; and of the run alone), its CPU time and its
 peak resident memory (``VmHWM``: ``ru_maxrss`` would also count the RSS of this forking parent):
 ``estimate`` (read, check, estimate, write a CSV) and a plain ``polars.read_csv`` of the same file.
-Each is repeated (``--repeat``): the median and the spread are reported, the machine being shared.
+Each is repeated (``--repeat``) after one warm-up run that is not counted (bytecode cached as an
+installed package has it, the file in the page cache: :func:`child_env`): the median and the
+spread are reported, the machine being shared.
 Writes ``bench-recordings.json`` and the section between the markers in BENCHMARKS.md
 (``make bench``).
 """
@@ -14,6 +16,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import statistics
 import subprocess
 import sys
@@ -68,7 +71,23 @@ def make_file(path: Path, rows: int) -> None:
             w.write(sensor_columns(t, s[:m], v[:m]))
 
 
-def measure(kind: str, path: Path, out: Path) -> tuple[float, float, float, int]:
+def child_env(tmp: Path) -> dict[str, str]:
+    """Return the measured processes' environment: bytecode cached as an installed package has it.
+
+    ``pip install`` compiles a package's modules; an editable install (``make dev``) and a
+    ``PYTHONDONTWRITEBYTECODE`` environment would make every measured run compile them anew. The
+    children write and read their bytecode under ``tmp`` (``PYTHONPYCACHEPREFIX``), filled by a
+    warm-up run that is not measured (it also brings the file into the page cache).
+    """
+    env = dict(os.environ)
+    env.pop("PYTHONDONTWRITEBYTECODE", None)
+    env["PYTHONPYCACHEPREFIX"] = str(tmp / "pycache")
+    return env
+
+
+def measure(
+    kind: str, path: Path, out: Path, env: dict[str, str] | None = None
+) -> tuple[float, float, float, int]:
     """Wall time with and without the imports, CPU s, peak memory (bytes): one fresh process."""
     proc = subprocess.run(
         [sys.executable, "-c", _CHILD, kind, str(path), str(out)],
@@ -76,6 +95,7 @@ def measure(kind: str, path: Path, out: Path) -> tuple[float, float, float, int]
         text=True,
         check=True,
         timeout=1200,
+        env=env,
     )
     wall, run, cpu, rss = proc.stdout.split()[-4:]
     return float(wall), float(run), float(cpu), int(rss)
@@ -88,14 +108,17 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--repeat", type=int, default=3, help="measurements of each (median, spread)")
     args = p.parse_args(argv)
     results = []
+    load_before = os.getloadavg()[0]
     with tempfile.TemporaryDirectory() as tmp:
+        env = child_env(Path(tmp))
         for rows in args.rows:
             path = Path(tmp) / f"rec-{rows}.csv"
             make_file(path, rows)
             size = path.stat().st_size
             entry: dict[str, object] = {"rows": rows, "file_mb": size / 1e6}
             for kind in ("estimate", "polars_read"):
-                runs = [measure(kind, path, Path(tmp) / "est.csv") for _ in range(args.repeat)]
+                measure(kind, path, Path(tmp) / "est.csv", env)  # warm-up, not counted
+                runs = [measure(kind, path, Path(tmp) / "est.csv", env) for _ in range(args.repeat)]
                 walls = sorted(r[0] for r in runs)
                 entry[kind] = {
                     "s": statistics.median(walls),
@@ -113,9 +136,11 @@ def main(argv: list[str] | None = None) -> int:
         BEGIN,
         "",
         "`orthosis estimate` end to end (read, check, estimate, write CSV), each in a fresh",
-        "process, against a plain `polars.read_csv` of the same file: rows/s from before",
-        "the imports (median of the runs, min-max), without the imports, CPU seconds",
-        "(user + sys, on 2 cores), peak resident memory (VmHWM):",
+        "process after one uncounted warm-up (bytecode cached as an installed package has it),",
+        "against a plain `polars.read_csv` of the same file: rows/s from before the imports",
+        f"(median of {args.repeat} runs, min-max), without the imports, CPU seconds (user + sys,",
+        f"on {os.cpu_count()} cores), peak resident memory (VmHWM); load average before the runs",
+        f"{load_before:.2f}:",
         "",
         "| rows | file MB | estimate rows/s (min-max) | without imports | CPU s | peak MB "
         "| polars read rows/s (min-max) | without imports | CPU s | read peak MB |",
