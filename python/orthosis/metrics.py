@@ -20,11 +20,16 @@ All metrics are on the knee torque ``M_K`` (index 1 of ``[M_A, M_K]``), with the
     standard deviation of the error while standing, t in [2.5, 3.0] s.
 
 The windows are selected on integer microsecond times, so no rounding of ``n * dt`` can move a
-sample across a boundary.
+sample across a boundary. The times are a sample grid ``t0 + round(k dt)`` at any rate, one row per
+sample (a recording's, :mod:`orthosis.io.estimate`); a sample whose reference or estimate is NaN
+(lost) is left out of every metric, and the lag's shifts are whole samples of that grid. With
+``partial=True`` (a recording that need not span 0..3 s) a metric whose window is not there is NaN
+and :func:`coverage_notes` says so.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import asdict, dataclass
 
 import numpy as np
@@ -84,14 +89,61 @@ class TorqueMetrics:
         return asdict(self)
 
 
+#: Each window's metrics, their window (us), whether the end is included, and how far beyond the
+#: window the metric reads (the lag's search range): what :func:`coverage_notes` reports on.
+WINDOWS: dict[str, tuple[tuple[str, ...], tuple[int, int], bool, int]] = {
+    "seated": (("seated_mean_nm",), SEATED_WINDOW_US, False, 0),
+    "standing": (("standing_mean_nm", "noise_std_nm"), STANDING_WINDOW_US, True, 0),
+    "lag": (("lag_ms",), LAG_WINDOW_US, True, LAG_MAX_SHIFT_US),
+}
+
+
 def _window(
-    time_us: NDArray[np.int64], start_us: int, end_us: int, closed: bool
+    time_us: NDArray[np.int64],
+    start_us: int,
+    end_us: int,
+    closed: bool,
+    present: NDArray[np.bool_] | None = None,
+    partial: bool = False,
 ) -> NDArray[np.bool_]:
     upper = time_us <= end_us if closed else time_us < end_us
     mask = (time_us >= start_us) & upper
-    if not np.any(mask):
+    if present is not None:
+        mask &= present
+    if not partial and not np.any(mask):
         raise ShapeError(f"no samples in the window [{start_us}, {end_us}] us")
     return mask
+
+
+def grid_period_us(time_us: ArrayLike, dt_s: float | None = None) -> float:
+    """The sample period of times on a sample grid ``t0 + round(k dt)``, one row per sample.
+
+    A recording at any rate carries such times (whole microseconds, each rounded on its own, so
+    at 1024 Hz the intervals are 976 or 977 us); a lost sample keeps its row (its values NaN).
+
+    Parameters
+    ----------
+    time_us : array_like of int
+        The sample times, ``(N,)``, ``N >= 2``.
+    dt_s : float, optional
+        The grid's period; by default the span over ``N - 1``.
+
+    Returns
+    -------
+    float
+        The period in microseconds (not necessarily whole).
+    """
+    t = np.asarray(time_us, dtype=np.int64)
+    if t.ndim != 1 or t.size < 2:
+        raise ShapeError("the sample times must be 1-D with at least two samples")
+    dt_us = float(t[-1] - t[0]) / (t.size - 1) if dt_s is None else 1e6 * float(dt_s)
+    off = (t - t[0]) - np.arange(t.size) * dt_us
+    if not (math.isfinite(dt_us) and dt_us > 0.0) or np.any(np.abs(off) > 1.0):
+        raise ShapeError(
+            "the times must be a sample grid t0 + k dt, one row per sample (give a lost sample "
+            "its row, with NaN values)"
+        )
+    return dt_us
 
 
 def lag_s(
@@ -100,24 +152,33 @@ def lag_s(
     estimate: ArrayLike,
     window_us: tuple[int, int] = LAG_WINDOW_US,
     max_shift_us: int = LAG_MAX_SHIFT_US,
+    *,
+    dt_s: float | None = None,
+    partial: bool = False,
 ) -> float:
     """Lag of `estimate` behind `reference` by normalized cross-correlation, in s.
 
-    For each integer shift ``k`` within ``+-max_shift_us`` the Pearson correlation between
-    ``reference[i]`` and ``estimate[i + k]`` over the samples ``i`` of the window is computed; the
-    best ``k`` is refined by the vertex of the parabola through it and its two neighbours (when it
-    is not at the edge of the search range).
+    For each shift ``k`` of whole samples within ``+-max_shift_us`` the Pearson correlation
+    between ``reference[i]`` and ``estimate[i + k]`` over the samples ``i`` of the window is
+    computed, over the pairs where both are finite (a NaN is a lost sample); the best ``k`` is
+    refined by the vertex of the parabola through it and its two neighbours (when it is not at
+    the edge of the search range).
 
     Parameters
     ----------
     time_us : array_like of int
-        Uniformly spaced sample times in microseconds, ``(N,)``.
+        Sample times on a grid ``t0 + round(k dt)`` (see :func:`grid_period_us`), ``(N,)``.
     reference, estimate : array_like
-        The two signals, ``(N,)``.
+        The two signals, ``(N,)``; NaN marks a sample left out.
     window_us : tuple of int
         Window [start, end] (inclusive) over which the correlation is taken, microseconds.
     max_shift_us : int
         Largest shift searched, microseconds.
+    dt_s : float, optional
+        The grid's period (by default from the times).
+    partial : bool
+        Correlate over the part of the window (and of the shifted window) the record has; NaN
+        when the window has no sample. Otherwise both must lie in the record (ShapeError).
 
     Returns
     -------
@@ -129,26 +190,45 @@ def lag_s(
     e = np.asarray(estimate, dtype=np.float64)
     if not (t.ndim == r.ndim == e.ndim == 1 and t.shape == r.shape == e.shape) or t.size < 3:
         raise ShapeError("lag_s: time, reference and estimate must be 1-D of equal length >= 3")
-    dt_us = int(t[1] - t[0])
-    if dt_us <= 0 or np.any(np.diff(t) != dt_us):
-        raise ShapeError("lag_s: the times must be uniformly spaced and increasing")
-    idx = np.flatnonzero(_window(t, window_us[0], window_us[1], closed=True))
+    try:
+        dt_us = grid_period_us(t, dt_s)
+    except ShapeError as exc:
+        raise ShapeError(f"lag_s: {exc}") from None
+    rok, eok = np.isfinite(r), np.isfinite(e)
+    idx = np.flatnonzero(_window(t, window_us[0], window_us[1], True, rok, partial))
+    if idx.size == 0:
+        return float("nan")
     i0, i1 = int(idx[0]), int(idx[-1]) + 1
-    kmax = max_shift_us // dt_us
-    if i0 - kmax < 0 or i1 + kmax > t.size:
+    kmax = int(max_shift_us // dt_us)
+    if not partial and (i0 - kmax < 0 or i1 + kmax > t.size):
         raise ShapeError("lag_s: the window shifted by the search range leaves the record")
-    ref = r[i0:i1] - np.mean(r[i0:i1])
-    ref_norm = np.sqrt(np.dot(ref, ref))
     width = i1 - i0
-    shifts = np.arange(-kmax, kmax + 1)
-    # All shifted windows of the estimate at once: row j is estimate[i0 + s_j : i1 + s_j].
-    segments = np.lib.stride_tricks.sliding_window_view(e[i0 - kmax : i1 + kmax], width)
-    centred = segments - segments.mean(axis=1, keepdims=True)
-    norms = np.sqrt(np.einsum("ij,ij->i", centred, centred))
+    # The estimate over the shifted windows, NaN beyond the record (a sample that is not there).
+    lo, hi = i0 - kmax, i1 + kmax
+    span = np.full(hi - lo, np.nan)
+    span[max(0, -lo) : span.size - max(0, hi - t.size)] = np.where(eok, e, np.nan)[
+        max(0, lo) : min(hi, t.size)
+    ]
+    m_e = np.isfinite(span)
+    if not m_e.any():
+        return float("nan")
+    m_r = rok[i0:i1].astype(np.float64)
+    x = np.where(rok[i0:i1], r[i0:i1] - np.mean(r[i0:i1][rok[i0:i1]]), 0.0)
+    y = np.where(m_e, span - np.mean(span[m_e]), 0.0)
+    # Row j of each view is the estimate's window shifted by shifts[j]; sums over the pairs
+    # where both samples are there (all of them without a lost sample).
+    win = np.lib.stride_tricks.sliding_window_view
+    m, yw, y2 = win(m_e.astype(np.float64), width), win(y, width), win(y * y, width)
+    n = m @ m_r
+    sx, sxx = m @ x, m @ (x * x)
+    sy, syy, sxy = yw @ m_r, y2 @ m_r, yw @ x
     with np.errstate(invalid="ignore", divide="ignore"):
-        corr = (centred @ ref) / (norms * ref_norm)
+        cov = sxy - sx * sy / n
+        var = (sxx - sx * sx / n) * (syy - sy * sy / n)
+        corr = np.where(n >= 3, cov / np.sqrt(var), np.nan)
     if not np.any(np.isfinite(corr)):
         return float("nan")
+    shifts = np.arange(-kmax, kmax + 1)
     j = int(np.nanargmax(corr))
     frac = 0.0
     if 0 < j < corr.size - 1:
@@ -160,18 +240,33 @@ def lag_s(
 
 
 def knee_metrics(
-    time_us: ArrayLike, reference_nm: ArrayLike, estimate_nm: ArrayLike
+    time_us: ArrayLike,
+    reference_nm: ArrayLike,
+    estimate_nm: ArrayLike,
+    *,
+    dt_s: float | None = None,
+    partial: bool = False,
 ) -> TorqueMetrics:
     """All metrics of one knee-torque estimate.
+
+    A sample whose reference or estimate is NaN (a lost sample of a recording) is left out of
+    every metric.
 
     Parameters
     ----------
     time_us : array_like of int
-        Sample times in microseconds, ``(N,)``.
+        Sample times in microseconds, ``(N,)``, on a grid ``t0 + round(k dt)`` (any rate; see
+        :func:`grid_period_us`).
     reference_nm : array_like
         Reference knee torque, N m, ``(N,)``.
     estimate_nm : array_like
         Estimated knee torque, N m, ``(N,)``.
+    dt_s : float, optional
+        The grid's period (by default from the times).
+    partial : bool
+        A metric whose window the record does not reach is NaN (:func:`coverage_notes` says
+        which), and the lag is taken over the part of its window there is. Otherwise that is a
+        ShapeError (a simulated run covers every window).
 
     Returns
     -------
@@ -186,16 +281,68 @@ def knee_metrics(
             f"knee_metrics: shapes differ or are not 1-D: {t.shape}, {ref.shape}, {est.shape}"
         )
     err = est - ref
-    seated = _window(t, *SEATED_WINDOW_US, closed=False)
-    standing = _window(t, *STANDING_WINDOW_US, closed=True)
+    ok = np.isfinite(err)
+    if not partial and not ok.any():
+        raise ShapeError("knee_metrics: no sample has both a reference and an estimate")
+    seated = _window(t, *SEATED_WINDOW_US, closed=False, present=ok, partial=partial)
+    standing = _window(t, *STANDING_WINDOW_US, closed=True, present=ok, partial=partial)
+
+    def mean(x: NDArray[np.float64]) -> float:
+        return float(np.mean(x)) if x.size else math.nan
+
+    def std(x: NDArray[np.float64]) -> float:
+        return float(np.std(x)) if x.size else math.nan
+
+    valid = err[ok]
     return TorqueMetrics(
-        rmse_nm=float(np.sqrt(np.mean(err**2))),
-        seated_mean_nm=float(np.mean(err[seated])),
-        standing_mean_nm=float(np.mean(err[standing])),
-        peak_error_nm=float(np.max(np.abs(err))),
-        lag_ms=1e3 * lag_s(t, ref, est),
-        noise_std_nm=float(np.std(err[standing])),
+        rmse_nm=math.sqrt(mean(valid**2)),
+        seated_mean_nm=mean(err[seated]),
+        standing_mean_nm=mean(err[standing]),
+        peak_error_nm=float(np.max(np.abs(valid))) if valid.size else math.nan,
+        lag_ms=1e3 * lag_s(t, ref, est, dt_s=dt_s, partial=partial),
+        noise_std_nm=std(err[standing]),
     )
+
+
+def coverage_notes(time_us: ArrayLike, reference_nm: ArrayLike) -> list[str]:
+    """Say which metrics' windows (:data:`WINDOWS`) a record misses or covers only in part.
+
+    Parameters
+    ----------
+    time_us : array_like of int
+        Sample times in microseconds, ``(N,)``.
+    reference_nm : array_like
+        Reference knee torque, ``(N,)``; NaN marks a sample without one (lost).
+
+    Returns
+    -------
+    list of str
+        One line per window that is not wholly there, naming its metrics (the metric is
+        not available, NaN, when none of its window is there).
+    """
+    t = np.asarray(time_us, dtype=np.int64)
+    ok = np.isfinite(np.asarray(reference_nm, dtype=np.float64))
+    have = t[ok]
+    dt_us = float(np.median(np.diff(t))) if t.size > 1 else 0.0
+    notes = []
+    for what, (names, (a, b), closed, reach) in WINDOWS.items():
+        metrics = ", ".join(names)
+        shown = f"[{a / 1e6:g}, {b / 1e6:g}{']' if closed else ')'} s"
+        inside = have[(have >= a) & ((have <= b) if closed else (have < b))]
+        if inside.size == 0:
+            notes.append(f"{metrics}: not available (no sample in the {what} window {shown})")
+            continue
+        first, last = int(inside[0]), int(inside[-1])
+        need_a, need_b = a - reach, b + reach
+        lo = int(have[have >= need_a][0]) if reach else first
+        hi = int(have[have <= need_b][-1]) if reach else last
+        if lo > need_a + dt_us or hi < need_b - dt_us - (0 if closed else dt_us):
+            extra = f" and +-{reach / 1e3:g} ms" if reach else ""
+            notes.append(
+                f"{metrics}: over {lo / 1e6:g} to {hi / 1e6:g} s only (the {what} window is "
+                f"{shown}{extra})"
+            )
+    return notes
 
 
 def percentiles(values: ArrayLike) -> dict[str, float]:
