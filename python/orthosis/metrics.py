@@ -30,6 +30,7 @@ and :func:`coverage_notes` says so.
 from __future__ import annotations
 
 import math
+from collections.abc import Iterable
 from dataclasses import asdict, dataclass
 
 import numpy as np
@@ -188,8 +189,12 @@ def lag_s(
     t = np.asarray(time_us, dtype=np.int64)
     r = np.asarray(reference, dtype=np.float64)
     e = np.asarray(estimate, dtype=np.float64)
-    if not (t.ndim == r.ndim == e.ndim == 1 and t.shape == r.shape == e.shape) or t.size < 3:
+    if not (t.ndim == r.ndim == e.ndim == 1 and t.shape == r.shape == e.shape) or (
+        t.size < 3 and not partial
+    ):
         raise ShapeError("lag_s: time, reference and estimate must be 1-D of equal length >= 3")
+    if t.size < 3:
+        return float("nan")
     try:
         dt_us = grid_period_us(t, dt_s)
     except ShapeError as exc:
@@ -304,7 +309,9 @@ def knee_metrics(
     )
 
 
-def coverage_notes(time_us: ArrayLike, reference_nm: ArrayLike) -> list[str]:
+def coverage_notes(
+    time_us: ArrayLike, reference_nm: ArrayLike, unavailable: Iterable[str] = ()
+) -> list[str]:
     """Say which metrics' windows (:data:`WINDOWS`) a record misses or covers only in part.
 
     Parameters
@@ -313,13 +320,18 @@ def coverage_notes(time_us: ArrayLike, reference_nm: ArrayLike) -> list[str]:
         Sample times in microseconds, ``(N,)``.
     reference_nm : array_like
         Reference knee torque, ``(N,)``; NaN marks a sample without one (lost).
+    unavailable : iterable of str
+        Metrics that came out NaN (:func:`knee_metrics` with ``partial=True``): where part of
+        their window is there, the note says they are undefined on it (a constant reference has
+        no lag).
 
     Returns
     -------
     list of str
-        One line per window that is not wholly there, naming its metrics (the metric is
-        not available, NaN, when none of its window is there).
+        One line per window that is not wholly there (or whose metrics are unavailable), naming
+        its metrics (not available, NaN, when none of its window is there).
     """
+    nan = set(unavailable)
     t = np.asarray(time_us, dtype=np.int64)
     ok = np.isfinite(np.asarray(reference_nm, dtype=np.float64))
     have = t[ok]
@@ -336,8 +348,13 @@ def coverage_notes(time_us: ArrayLike, reference_nm: ArrayLike) -> list[str]:
         need_a, need_b = a - reach, b + reach
         lo = int(have[have >= need_a][0]) if reach else first
         hi = int(have[have <= need_b][-1]) if reach else last
-        if lo > need_a + dt_us or hi < need_b - dt_us - (0 if closed else dt_us):
-            extra = f" and +-{reach / 1e3:g} ms" if reach else ""
+        extra = f" and +-{reach / 1e3:g} ms" if reach else ""
+        if nan.issuperset(names):
+            notes.append(
+                f"{metrics}: not available (undefined on the samples from {lo / 1e6:g} to "
+                f"{hi / 1e6:g} s of the {what} window {shown}{extra})"
+            )
+        elif lo > need_a + dt_us or hi < need_b - dt_us - (0 if closed else dt_us):
             notes.append(
                 f"{metrics}: over {lo / 1e6:g} to {hi / 1e6:g} s only (the {what} window is "
                 f"{shown}{extra})"

@@ -111,10 +111,48 @@ subject: --subject FILE.toml (tables [anthropometry] body_mass_kg/height_m, [bod
 """
 
 
+#: The subject file's tables that ``--set`` may change (``[calibration]`` is provenance).
+SETTABLE = ("anthropometry", "body", "foot", "estimator", "svf", "observer")
+
+
+def check_setting(key: str, value: Any) -> tuple[str, str, Any]:
+    """Check one ``--set section.name=value`` against the subject schema; return it typed.
+
+    The names are the subject file's (:mod:`orthosis.sim.subject`); each value's type is checked
+    as ``simulate --set`` checks it (the scenario defaults of :mod:`orthosis.sim.scenarios`, read
+    from the core; body and anthropometric parameters are numbers), its range where the core
+    builds the configuration.
+
+    Parameters
+    ----------
+    key : str
+        ``section.name``.
+    value : object
+        The parsed value (:func:`orthosis.sim.scenarios.parse_override`).
+
+    Returns
+    -------
+    section, name, value : str, str, object
+        The setting and its checked value (an integer number as a float).
+    """
+    from orthosis.sim import subject as subject_module
+    from orthosis.sim.scenarios import DEFAULTS, _check_value
+
+    sections = subject_module._SECTIONS
+    section, _, name = key.partition(".")
+    if section not in SETTABLE or name not in sections[section]:
+        known = ", ".join(f"{s}.{k}" for s in SETTABLE for k in sections[s])
+        raise UsageError(f"--set: unknown estimator setting {key!r} (known: {known})")
+    if section in ("anthropometry", "body"):
+        return section, name, _check_value(key, value, 0.0)
+    if name in DEFAULTS[section]:
+        return section, name, _check_value(key, value, DEFAULTS[section][name])
+    return section, name, value  # estimator.seat_law: checked where the configuration is built
+
+
 def _spec(args: argparse.Namespace) -> Any:
     import dataclasses
 
-    from orthosis.sim import subject as subject_module
     from orthosis.sim.scenarios import parse_override
     from orthosis.sim.subject import SubjectSpec, load_subject
 
@@ -125,21 +163,30 @@ def _spec(args: argparse.Namespace) -> Any:
         spec = dataclasses.replace(spec, body_mass_kg=args.body_mass_kg, height_m=args.height_m)
     if args.seat_calibration:
         spec = dataclasses.replace(spec, estimator={**spec.estimator, "seat_calibration": True})
-    sections = subject_module._SECTIONS
     for text in args.overrides:
-        key, value = parse_override(text)
-        section, _, name = key.partition(".")
-        if section not in sections or name not in sections[section]:
-            known = ", ".join(f"{s}.{k}" for s, keys in sections.items() for k in keys)
-            raise UsageError(f"--set: unknown estimator setting {key!r} (known: {known})")
+        section, name, value = check_setting(*parse_override(text))
         if section == "anthropometry":
-            spec = dataclasses.replace(spec, **{name: float(value)})  # type: ignore[arg-type]
+            spec = dataclasses.replace(spec, **{name: value})
         elif section in ("body", "foot"):
             merged = {**getattr(spec, section), name: value}
-            spec = dataclasses.replace(spec, **{section: merged})  # type: ignore[arg-type]
+            spec = dataclasses.replace(spec, **{section: merged})
         else:
             spec = dataclasses.replace(spec, estimator={**spec.estimator, name: value})
     return spec
+
+
+def check_figure(path: Path) -> None:
+    """Refuse a ``--figure`` whose suffix names no format matplotlib writes (before any work)."""
+    from matplotlib.backend_bases import FigureCanvasBase
+
+    kinds = FigureCanvasBase.get_supported_filetypes()
+    ext = path.suffix.lower().lstrip(".")
+    if ext not in kinds:
+        what = f"the format {path.suffix!r}" if ext else "no format suffix"
+        raise UsageError(
+            f"--figure {path}: {what} is not one matplotlib writes; name the file with one of "
+            + ", ".join(f".{k}" for k in sorted(kinds))
+        )
 
 
 def _print_summary(doc: dict[str, Any], stream: TextIO) -> None:
@@ -178,6 +225,8 @@ def _print_summary(doc: dict[str, Any], stream: TextIO) -> None:
                 f"{m[k]:>18.4f}" if math.isfinite(m[k]) else f"{'-':>18}" for k in METRIC_NAMES
             )
             stream.write(f"  {est:<6}{cells}\n")
+        for note in s.get("metric_notes", []):
+            stream.write(f"  note: {note}\n")
     if s.get("out"):
         stream.write(f"  wrote {s['out'] if s['out'] != '-' else 'the estimates to stdout'}\n")
     if s.get("figure"):
@@ -207,7 +256,18 @@ def run(args: argparse.Namespace) -> int:
         raise UsageError(f"--cutoff-hz must be a positive frequency, got {args.cutoff_hz}")
     if args.start is not None and args.end is not None and args.end <= args.start:
         raise UsageError(f"--end {args.end} must be after --start {args.start}")
+    if args.figure is not None:
+        check_figure(args.figure)
     out = args.out
+    figure: dict[str, str] = {}
+
+    def finish(result: Any) -> None:
+        """Draw the figure before the output is renamed into place (a failure leaves none)."""
+        if args.figure is not None:
+            from orthosis.plots import save_recording_figure
+
+            figure["figure"] = str(save_recording_figure(result.figure, args.figure))
+
     suffix = args.input.suffix.lower()
     if suffix in (".blf", ".asc") or (suffix == ".log"):
         from orthosis.io.canlog import estimate_can_log
@@ -219,6 +279,7 @@ def run(args: argparse.Namespace) -> int:
             cutoff_hz=args.cutoff_hz,
             start_s=args.start,
             end_s=args.end,
+            finish=finish,
         )
     else:
         from orthosis.io.estimate import estimate_file, reuse_freed_memory
@@ -241,14 +302,13 @@ def run(args: argparse.Namespace) -> int:
             options=options,
             cutoff_hz=args.cutoff_hz,
             sto=out is not None and str(out).lower().endswith((".sto", ".mot")),
+            finish=finish,
         )
     doc = dict(result.summary)
     if result.metrics is not None:
         doc["metrics"] = result.metrics
-    if args.figure is not None:
-        from orthosis.plots import save_recording_figure
-
-        doc["figure"] = str(save_recording_figure(result.figure, args.figure))
+        doc["metric_notes"] = result.metric_notes
+    doc.update(figure)
     stream = sys.stderr if out == "-" else sys.stdout
     if args.json:
         stream.write(json.dumps(_json_ready(doc), indent=2) + "\n")

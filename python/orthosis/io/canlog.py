@@ -19,6 +19,7 @@ Protocol version
 
 from __future__ import annotations
 
+import math
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
@@ -206,6 +207,7 @@ def estimate_can_log(
     start_s: float | None = None,
     end_s: float | None = None,
     node_config: Any = None,
+    finish: Any = None,
 ) -> Any:
     """Estimate a CAN log and write the estimates (``orthosis estimate LOG``).
 
@@ -224,6 +226,9 @@ def estimate_can_log(
         The time window of the estimates written (the core runs from the log's start).
     node_config : orthosis.NodeConfig, optional
         The node's whole configuration (default: the defaults with ``config_for``'s estimators).
+    finish : callable, optional
+        ``finish(result)``, called before the output is renamed into place (as in
+        :func:`orthosis.io.estimate.estimate_file`).
 
     Returns
     -------
@@ -244,6 +249,7 @@ def estimate_can_log(
     states: dict[str, int] = {}
     fig = _Decimated()
     verdicts: dict[str, int] = {}
+    span = [math.inf, math.nan]
 
     def run(writer: BlockWriter | None) -> None:
         nonlocal n_total, lost
@@ -252,6 +258,9 @@ def estimate_can_log(
             for s in cols.pop("_state"):
                 states[str(s)] = states.get(str(s), 0) + 1
             t = cols["time_s"]
+            if t.size:
+                span[0] = min(span[0], float(t[0]))
+                span[1] = float(t[-1])
             keep = np.ones(t.size, dtype=bool)
             if start_s is not None:
                 keep &= t >= start_s
@@ -281,33 +290,52 @@ def estimate_can_log(
         if writer is not None:
             writer.close()
 
+    def result() -> EstimateResult:
+        """The summary (raises on an empty window: inside the atomic output)."""
+        if n_total == 0:
+            window = " ".join(
+                f"{flag} {v:g}"
+                for flag, v in (("--start", start_s), ("--end", end_s))
+                if v is not None
+            )
+            if not window or not math.isfinite(span[0]):
+                raise LogError(f"{path}: the log holds no sample of the orthosis's sensors")
+            raise LogError(
+                f"{path}: no samples in the window {window} s (the log's samples span "
+                f"{span[0]:g} to {span[1]:g} s): give a window inside the recording"
+            )
+        est = node_config.estimator
+        summary = {
+            "input": str(path),
+            "rows": n_total,
+            "samples": n_total,
+            "rate_hz": 1.0 / float(est.dt),
+            "lost_samples": lost,
+            "gaps": 0,
+            "largest_gap_samples": 0,
+            "valid_fraction": {
+                k.upper(): float(valid[i] / max(1, n_total)) for i, k in enumerate(names)
+            },
+            "peak_knee_nm": {k.upper(): peak[k] for k in names},
+            "shear": bool(est.grf_shear),
+            "seat_calibration": bool(est.seat_calibration),
+            "cutoff_hz": float(est.cutoff_hz),
+            "dt_s": float(est.dt),
+            "out": None if out is None else str(out),
+            "node_states": states,
+            "frame_verdicts": verdicts,
+        }
+        figure = fig.arrays()
+        figure["gap_start_s"] = np.zeros(0)
+        figure["gap_end_s"] = np.zeros(0)
+        r = EstimateResult(summary=summary, figure=figure, metrics=None)
+        if finish is not None:
+            finish(r)
+        return r
+
     if out is None:
         run(None)
-    else:
-        with AtomicOutput(out) as fh:
-            run(BlockWriter(fh, sto=str(out).lower().endswith(".sto"), name=Path(path).stem))
-    est = node_config.estimator
-    summary = {
-        "input": str(path),
-        "rows": n_total,
-        "samples": n_total,
-        "rate_hz": 1.0 / float(est.dt),
-        "lost_samples": lost,
-        "gaps": 0,
-        "largest_gap_samples": 0,
-        "valid_fraction": {
-            k.upper(): float(valid[i] / max(1, n_total)) for i, k in enumerate(names)
-        },
-        "peak_knee_nm": {k.upper(): peak[k] for k in names},
-        "shear": bool(est.grf_shear),
-        "seat_calibration": bool(est.seat_calibration),
-        "cutoff_hz": float(est.cutoff_hz),
-        "dt_s": float(est.dt),
-        "out": None if out is None else str(out),
-        "node_states": states,
-        "frame_verdicts": verdicts,
-    }
-    figure = fig.arrays()
-    figure["gap_start_s"] = np.zeros(0)
-    figure["gap_end_s"] = np.zeros(0)
-    return EstimateResult(summary=summary, figure=figure, metrics=None)
+        return result()
+    with AtomicOutput(out) as fh:
+        run(BlockWriter(fh, sto=str(out).lower().endswith(".sto"), name=Path(path).stem))
+        return result()

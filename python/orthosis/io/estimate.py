@@ -5,7 +5,12 @@ rows are read (polars), estimated (the estimator continues across blocks) and wr
 ``format_csv``, polars' float format), at most :data:`PIPELINE_DEPTH` blocks in flight between the
 stages; the summary keeps running sums, the figure a decimated copy of at most
 :data:`FIGURE_POINTS` points. Only the metrics against a reference torque column keep that column
-and the three knee estimates whole (32 bytes a sample).
+and the three knee estimates whole (32 bytes a sample), on the recording's sample grid (a lost
+sample's reference is NaN, which the metrics leave out).
+
+Everything that can fail after the output file is opened (the metrics, an empty window, the
+caller's ``finish``, e.g. the figure) runs before the file is renamed into place, so a failed run
+leaves no output file.
 
 The three stages run in threads, a pipeline: reading and checking block k+1 (polars parses without
 the GIL), estimating block k (the core steps without the GIL) and formatting and writing block
@@ -27,7 +32,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from orthosis.errors import ConfigError
+from orthosis.errors import ConfigError, ShapeError
 
 __all__ = [
     "FIGURE_POINTS",
@@ -223,12 +228,17 @@ class EstimateResult:
     figure : dict of str to ndarray
         The decimated curves for :func:`orthosis.plots.recording_figure`.
     metrics : dict or None
-        Per estimator, the metrics of :mod:`orthosis.metrics` against ``reference_knee_nm``.
+        Per estimator, the metrics of :mod:`orthosis.metrics` against ``reference_knee_nm`` (NaN
+        where the recording does not reach a metric's window).
+    metric_notes : list of str
+        Which metrics' windows the recording misses or covers in part
+        (:func:`orthosis.metrics.coverage_notes`).
     """
 
     summary: dict[str, Any]
     figure: dict[str, NDArray[Any]]
     metrics: dict[str, dict[str, float]] | None
+    metric_notes: list[str] = field(default_factory=list)
 
 
 def estimate_file(
@@ -239,6 +249,7 @@ def estimate_file(
     options: Any,
     cutoff_hz: float | None = None,
     sto: bool = False,
+    finish: Callable[[EstimateResult], None] | None = None,
 ) -> EstimateResult:
     """Estimate a CSV, ``.mot``/``.sto`` or C3D recording.
 
@@ -256,6 +267,9 @@ def estimate_file(
         The SVF cutoff (None: the configuration's).
     sto : bool
         Write OpenSim's ``.sto`` instead of CSV.
+    finish : callable, optional
+        ``finish(result)``, called before the output file is renamed into place (e.g. to draw
+        the figure): an error there leaves no output file either.
 
     Returns
     -------
@@ -266,7 +280,6 @@ def estimate_file(
     from orthosis.io.output import AtomicOutput, BlockWriter
     from orthosis.io.sources import open_source
     from orthosis.io.stream import open_stream
-    from orthosis.metrics import knee_metrics
     from orthosis.recording import estimate_columns
 
     stream = open_stream(open_source(path), options)
@@ -334,39 +347,91 @@ def estimate_file(
             for key in names:
                 knees[key].append(e[key][:, 1])
 
+    def result() -> EstimateResult:
+        """The summary and the metrics (raises on an empty window: inside the atomic output)."""
+        if n_total == 0:
+            raise ShapeError(_empty_window(path, options, stream))
+        summary: dict[str, Any] = {
+            "input": str(path),
+            **stream.describe(),
+            "valid_fraction": {
+                k.upper(): float(valid_counts[i] / n_total) for i, k in enumerate(names)
+            },
+            "peak_knee_nm": {k.upper(): peak[k] for k in names},
+            "shear": bool(config.grf_shear),
+            "seat_calibration": bool(config.seat_calibration),
+            "cutoff_hz": float(config.cutoff_hz),
+            "dt_s": stream.dt_s,
+            "out": None if out is None else str(out),
+        }
+        metrics: dict[str, dict[str, float]] | None = None
+        notes: list[str] = []
+        if refs:
+            metrics, notes = _metrics(
+                np.concatenate(times),
+                np.concatenate(refs),
+                {k: np.concatenate(v) for k, v in knees.items()},
+                stream.dt_s,
+            )
+        figure = fig.arrays()
+        figure["gap_start_s"] = np.asarray([a for a, _ in gap_spans])
+        figure["gap_end_s"] = np.asarray([b for _, b in gap_spans])
+        r = EstimateResult(summary=summary, figure=figure, metrics=metrics, metric_notes=notes)
+        if finish is not None:
+            finish(r)
+        return r
+
     if out is None:
         run(None)
-    else:
-        with AtomicOutput(out) as fh:
-            run(BlockWriter(fh, sto=sto, name=Path(path).stem))
-    info = stream.describe()
-    summary: dict[str, Any] = {
-        "input": str(path),
-        **info,
-        "valid_fraction": {
-            k.upper(): float(valid_counts[i] / max(1, n_total)) for i, k in enumerate(names)
-        },
-        "peak_knee_nm": {k.upper(): peak[k] for k in names},
-        "shear": bool(config.grf_shear),
-        "seat_calibration": bool(config.seat_calibration),
-        "cutoff_hz": float(config.cutoff_hz),
-        "dt_s": stream.dt_s,
-        "out": None if out is None else str(out),
-    }
-    metrics = None
-    if refs:
-        ref = np.concatenate(refs)
-        t = np.concatenate(times)
-        ok = np.isfinite(ref)
-        metrics = {}
-        with warnings.catch_warnings(), np.errstate(all="ignore"):
-            warnings.simplefilter("ignore", RuntimeWarning)
-            for key in names:
-                m = knee_metrics(t[ok], ref[ok], np.concatenate(knees[key])[ok]).to_dict()
-                metrics[key.upper()] = {
-                    k: (float(v) if math.isfinite(v) else math.nan) for k, v in m.items()
-                }
-    figure = fig.arrays()
-    figure["gap_start_s"] = np.asarray([a for a, _ in gap_spans])
-    figure["gap_end_s"] = np.asarray([b for _, b in gap_spans])
-    return EstimateResult(summary=summary, figure=figure, metrics=metrics)
+        return result()
+    with AtomicOutput(out) as fh:
+        run(BlockWriter(fh, sto=sto, name=Path(path).stem))
+        return result()
+
+
+def _metrics(
+    time_us: NDArray[np.int64],
+    ref: NDArray[np.float64],
+    knees: dict[str, NDArray[np.float64]],
+    dt_s: float,
+) -> tuple[dict[str, dict[str, float]], list[str]]:
+    """The metrics of each estimator on the recording's grid, and what their windows miss."""
+    from orthosis.metrics import METRIC_NAMES, coverage_notes, knee_metrics
+
+    metrics = {}
+    with warnings.catch_warnings(), np.errstate(all="ignore"):
+        warnings.simplefilter("ignore", RuntimeWarning)
+        for key, knee in knees.items():
+            m = knee_metrics(time_us, ref, knee, dt_s=dt_s, partial=True).to_dict()
+            metrics[key.upper()] = {
+                k: (float(v) if math.isfinite(v) else math.nan) for k, v in m.items()
+            }
+    nan = [k for k in METRIC_NAMES if all(math.isnan(m[k]) for m in metrics.values())]
+    return metrics, coverage_notes(time_us, ref, nan)
+
+
+def _empty_window(path: Path, options: Any, stream: Any) -> str:
+    """The message for a --start/--end that holds no row: the window and the file's time span."""
+    import dataclasses
+
+    from orthosis.errors import OrthosisError
+    from orthosis.io.sources import open_source
+    from orthosis.io.stream import open_stream
+
+    window = " ".join(
+        f"{flag} {v:g}"
+        for flag, v in (("--start", options.start_s), ("--end", options.end_s))
+        if v is not None
+    )
+    try:  # the rows' times, read again without the window (only on this error's path)
+        whole = open_stream(
+            open_source(path), dataclasses.replace(options, start_s=None, end_s=None, check=False)
+        )
+        last = 0
+        for block in whole:
+            last = int(block.index[-1])
+        t0 = whole.t0_us * 1e-6
+        span = f"its rows span {t0:g} to {t0 + last * whole.dt_s:g} s"
+    except OrthosisError:
+        span = f"it starts at {stream.t0_us * 1e-6:g} s"
+    return f"{path}: no rows in the window {window} s ({span}): give a window inside the recording"
