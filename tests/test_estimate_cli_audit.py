@@ -42,7 +42,7 @@ def recorded(tmp_path_factory: pytest.TempPathFactory) -> dict:
 
 
 def _on_grid(recorded: dict, rate: float, jitter_s: float, seed: int) -> dict[str, np.ndarray]:
-    """The recording resampled at `rate`, its stamps jittered uniformly by +-jitter_s."""
+    """Resample the recording at `rate`, its stamps jittered uniformly by +-jitter_s."""
     rows = recorded["rows"]
     rng = np.random.default_rng(seed)
     t = np.arange(int(3.0 * rate) + 1) / rate
@@ -295,7 +295,7 @@ def test_a_window_without_rows_is_an_error_naming_the_span(
 
 
 def _readme_session() -> list[tuple[str, str]]:
-    """The README's estimate session: each ``$`` command with the output shown under it."""
+    """Return the README's estimate session: each ``$`` command and the output shown under it."""
     section = README.read_text().split("## Your own recordings", 1)[1].split("\n## ", 1)[0]
     block = re.search(r"```sh\n(.*?)```", section, re.S)
     assert block is not None

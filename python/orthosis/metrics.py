@@ -117,7 +117,7 @@ def _window(
 
 
 def grid_period_us(time_us: ArrayLike, dt_s: float | None = None) -> float:
-    """The sample period of times on a sample grid ``t0 + round(k dt)``, one row per sample.
+    """Return the period of times on a sample grid ``t0 + round(k dt)``, one row per sample.
 
     A recording at any rate carries such times (whole microseconds, each rounded on its own, so
     at 1024 Hz the intervals are 976 or 977 us); a lost sample keeps its row (its values NaN).

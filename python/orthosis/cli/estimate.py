@@ -169,7 +169,7 @@ def _spec(args: argparse.Namespace) -> Any:
             spec = dataclasses.replace(spec, **{name: value})
         elif section in ("body", "foot"):
             merged = {**getattr(spec, section), name: value}
-            spec = dataclasses.replace(spec, **{section: merged})
+            spec = dataclasses.replace(spec, **{section: merged})  # type: ignore[arg-type]
         else:
             spec = dataclasses.replace(spec, estimator={**spec.estimator, name: value})
     return spec

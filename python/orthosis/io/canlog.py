@@ -291,7 +291,7 @@ def estimate_can_log(
             writer.close()
 
     def result() -> EstimateResult:
-        """The summary (raises on an empty window: inside the atomic output)."""
+        """Build the summary (raises on an empty window: inside the atomic output)."""
         if n_total == 0:
             window = " ".join(
                 f"{flag} {v:g}"

@@ -348,7 +348,7 @@ def estimate_file(
                 knees[key].append(e[key][:, 1])
 
     def result() -> EstimateResult:
-        """The summary and the metrics (raises on an empty window: inside the atomic output)."""
+        """Build the summary and the metrics (raises on an empty window: inside the output)."""
         if n_total == 0:
             raise ShapeError(_empty_window(path, options, stream))
         summary: dict[str, Any] = {
@@ -395,7 +395,7 @@ def _metrics(
     knees: dict[str, NDArray[np.float64]],
     dt_s: float,
 ) -> tuple[dict[str, dict[str, float]], list[str]]:
-    """The metrics of each estimator on the recording's grid, and what their windows miss."""
+    """Compute each estimator's metrics on the recording's grid, and what their windows miss."""
     from orthosis.metrics import METRIC_NAMES, coverage_notes, knee_metrics
 
     metrics = {}
@@ -411,7 +411,7 @@ def _metrics(
 
 
 def _empty_window(path: Path, options: Any, stream: Any) -> str:
-    """The message for a --start/--end that holds no row: the window and the file's time span."""
+    """Say that a --start/--end holds no row, with the window and the file's time span."""
     import dataclasses
 
     from orthosis.errors import OrthosisError
