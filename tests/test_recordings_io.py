@@ -402,3 +402,29 @@ def test_readme_python_example_runs_as_printed(capsys: pytest.CaptureFixture[str
     assert code is not None
     exec(compile(code.group(1), "README.md", "exec"), {})
     assert abs(float(capsys.readouterr().out)) < 1.0
+
+
+def test_a_window_without_a_time_column_counts_the_rows_read(tmp_path: Path, motion: dict) -> None:
+    """Without time_s a row's time is its index in the file: a window past the first block.
+
+    The file is the 1 kHz motion repeated to 400,000 rows (several blocks of 131,072); the window
+    [150 s, 160 s] of the file without a time column (rate given) must give the estimates of the
+    same window of the file with one, at the same times.
+    """
+    reps = -(-400_000 // motion["samples"].shape[0])
+    samples = np.tile(motion["samples"], (reps, 1))[:400_000]
+    cols = {n: samples[:, j] for j, n in enumerate(orthosis.recording.SAMPLE_COLUMNS)}
+    timed, untimed = tmp_path / "timed.csv", tmp_path / "untimed.csv"
+    for path, c in ((timed, {"time_s": np.arange(400_000) * 1e-3, **cols}), (untimed, cols)):
+        write_csv(path, c)
+    window = ["--start", "150", "--end", "160", "--sample-rate-hz", "1000"]
+    out_t, out_u = tmp_path / "t.csv", tmp_path / "u.csv"
+    assert main(["estimate", str(timed), "--out", str(out_t), *window]) == 0
+    assert main(["estimate", str(untimed), "--out", str(out_u), *window]) == 0
+    a = np.genfromtxt(out_t, delimiter=",", names=True)
+    b = np.genfromtxt(out_u, delimiter=",", names=True)
+    assert a.size == b.size == 10_001
+    assert b["time_s"][0] == pytest.approx(150.0, abs=1e-9)
+    assert b["time_s"][-1] == pytest.approx(160.0, abs=1e-9)
+    for name in a.dtype.names:
+        np.testing.assert_array_equal(a[name], b[name], err_msg=name)

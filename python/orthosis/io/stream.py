@@ -225,6 +225,7 @@ class RecordingStream:
             raise ShapeError(f"{self.path}: time_s must not be negative")
         self._k_last = -1
         self._t_last = math.nan
+        self._rows_read = 0
         self._find_slow(first)
         from orthosis.io.checks import Checker
 
@@ -486,8 +487,12 @@ class RecordingStream:
             cols = dict(block.columns)
             lines = np.arange(block.first_line, block.first_line + block.rows, dtype=np.int64)
             t = self._time_s(block)
+            read_before = self._rows_read
+            self._rows_read += block.rows
             if start is not None or end is not None:
-                tt = t if t is not None else (lines - lines[0] + self.stats.rows) * self.dt_s
+                # Without a time column a row's time is its index in the file (rows read, not
+                # rows kept) times the period.
+                tt = t if t is not None else (read_before + np.arange(block.rows)) * self.dt_s
                 keep = np.ones(block.rows, dtype=bool)
                 if start is not None:
                     keep &= tt >= start
@@ -502,8 +507,8 @@ class RecordingStream:
                         if end is not None and tt[0] > end:
                             return
                         continue
-                if self.stats.rows == 0 and self._k_last < 0 and t is not None:
-                    self._t_first = float(t[0])
+                if self.stats.rows == 0 and self._k_last < 0:
+                    self._t_first = float(t[0]) if t is not None else float(tt[keep][0])
                     self.t0_us = round(self._t_first * 1e6)
             self.stats.rows += block.rows
             if t is not None:
