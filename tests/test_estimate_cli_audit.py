@@ -227,6 +227,35 @@ def test_set_values_are_typed(
     assert not out.exists() and list(tmp_path.iterdir()) == []
 
 
+@pytest.mark.parametrize(
+    ("table", "message"),
+    [
+        ("[svf]\ncutoff_hz = 'abc'", "svf.cutoff_hz: expected a number, got 'abc'"),
+        ("[foot]\ntoe_m = 'abc'", "foot.toe_m: expected a number, got 'abc'"),
+        ("[estimator]\ngrf_shear = 3", "estimator.grf_shear: expected true or false, got 3"),
+        ("[body]\nm3 = 'heavy'", "body.m3: expected a number, got 'heavy'"),
+        ("[anthropometry]\nheight_m = true", "anthropometry.height_m: expected a number"),
+    ],
+)
+def test_subject_file_values_are_typed_as_set_values_are(
+    recorded: dict,
+    tmp_path: Path,
+    capsys: pytest.CaptureFixture[str],
+    table: str,
+    message: str,
+) -> None:
+    """A subject file's value of the wrong type is the same one-line error as a --set's."""
+    subject = tmp_path / "subject.toml"
+    subject.write_text(table + "\n")
+    out = tmp_path / "o.csv"
+    argv = ["estimate", str(recorded["path"]), "--subject", str(subject), "--out", str(out)]
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("orthosis estimate: error: ") and err.count("\n") == 1, err
+    assert f"{subject}: {message}" in err
+    assert not out.exists()
+
+
 def test_set_message_is_simulates(recorded: dict, capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["simulate", "--scenario", "noise", "--set", "svf.cutoff_hz=abc"]) == 2
     sim = capsys.readouterr().err.split("error: ", 1)[1]

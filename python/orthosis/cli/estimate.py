@@ -136,18 +136,13 @@ def check_setting(key: str, value: Any) -> tuple[str, str, Any]:
         The setting and its checked value (an integer number as a float).
     """
     from orthosis.sim import subject as subject_module
-    from orthosis.sim.scenarios import DEFAULTS, _check_value
 
     sections = subject_module._SECTIONS
     section, _, name = key.partition(".")
     if section not in SETTABLE or name not in sections[section]:
         known = ", ".join(f"{s}.{k}" for s in SETTABLE for k in sections[s])
         raise UsageError(f"--set: unknown estimator setting {key!r} (known: {known})")
-    if section in ("anthropometry", "body"):
-        return section, name, _check_value(key, value, 0.0)
-    if name in DEFAULTS[section]:
-        return section, name, _check_value(key, value, DEFAULTS[section][name])
-    return section, name, value  # estimator.seat_law: checked where the configuration is built
+    return section, name, subject_module.typed_value(section, name, value, key)
 
 
 def _spec(args: argparse.Namespace) -> Any:

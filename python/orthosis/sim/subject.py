@@ -193,6 +193,36 @@ class SubjectSpec:
         return EstimatorConfig(body=body, foot=foot, dt=dt_s, **args)
 
 
+def typed_value(section: str, name: str, value: Any, where: str) -> Any:
+    """Check one subject value's type (a file's or a ``--set``'s); return it typed.
+
+    The types are the scenario defaults' (:data:`orthosis.sim.scenarios.DEFAULTS`, read from the
+    core), as ``simulate --set`` checks them; anthropometric and body parameters are numbers. The
+    ranges are checked where the core builds the configuration.
+
+    Parameters
+    ----------
+    section, name : str
+        The table and key (:data:`_SECTIONS`).
+    value : object
+        The value as read.
+    where : str
+        What the message names (``FILE: body.m1``, ``body.m1``).
+
+    Returns
+    -------
+    object
+        The value (an integer number as a float).
+    """
+    from orthosis.sim.scenarios import DEFAULTS, _check_value
+
+    if section in ("anthropometry", "body"):
+        return _check_value(where, value, 0.0)
+    if section in DEFAULTS and name in DEFAULTS[section]:
+        return _check_value(where, value, DEFAULTS[section][name])
+    return value  # estimator.seat_law, [calibration]: checked where they are used
+
+
 def load_subject(path: Path) -> SubjectSpec:
     """Read a subject file (format in the module docstring).
 
@@ -223,6 +253,8 @@ def load_subject(path: Path) -> SubjectSpec:
                 raise ConfigError(
                     f"{path}: unknown key {section}.{key} (known: {', '.join(_SECTIONS[section])})"
                 )
+            if section != "calibration":
+                values[key] = typed_value(section, key, values[key], f"{path}: {section}.{key}")
     a = table.get("anthropometry", {})
     estimator = {**table.get("estimator", {}), **table.get("svf", {}), **table.get("observer", {})}
     calibration = table.get("calibration")
