@@ -244,6 +244,29 @@ def test_can_log_of_a_rig_run_equals_the_nodes_estimates(tmp_path: Path) -> None
         assert diff <= 1e-9, (key, diff)
 
 
+def test_can_log_window_without_frames_and_bad_figure_leave_nothing(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """A CAN log's window holding no sample, or a figure that cannot be written: no output.
+
+    The window is an error naming the log's span; the figure's format is refused before any work.
+    """
+    from hil.runner import RigConfig, run
+
+    log = tmp_path / "x.asc"
+    run(RigConfig(scenario="noise", log_path=log))
+    out = tmp_path / "est.csv"
+    assert main(["estimate", str(log), "--start", "50", "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    span = "no samples in the window --start 50 s (the log's samples span 0 to 3 s)"
+    assert err.count("\n") == 1 and span in err, err
+    assert not out.exists()
+    assert main(["estimate", str(log), "--figure", str(tmp_path / "f.xyz"), "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "f.xyz" in err, err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["x.asc", "x.asc.json"]  # the rig's
+
+
 def test_can_log_of_another_protocol_version_is_refused(tmp_path: Path) -> None:
     import can
 
