@@ -52,6 +52,7 @@ pub mod model;
 pub mod node;
 pub mod observer;
 pub mod params;
+pub mod ranges;
 pub mod seat;
 pub mod settings;
 pub mod supervisor;

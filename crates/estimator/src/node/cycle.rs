@@ -36,8 +36,7 @@ impl Node {
         cfg.validate()?;
         let estimator = Estimator::new(cfg.estimator)?;
         let dt = cfg.estimator.dt;
-        let b = cfg.estimator.body.values();
-        let body_weight_n = (b.m1 + b.m2 + b.m3 + cfg.estimator.foot.mass_kg) * b.g;
+        let body_weight_n = crate::ranges::leg_weight_n(&cfg.estimator.body, &cfg.estimator.foot);
         let supervisor = Supervisor::new(cfg.supervisor, dt)?;
         let shaper = Shaper::new(cfg.shaping, dt)?;
         // The first SYNC: an OFF command at zero, counter 0.
