@@ -309,6 +309,14 @@ impl Continuity {
         self.jumped.is_some()
     }
 
+    fn record(slots: &mut [Option<(f64, u64)>; 2], time_us: u64, angles: [f64; 2], ok: [bool; 2]) {
+        for ((slot, &v), &fine) in slots.iter_mut().zip(angles.iter()).zip(ok.iter()) {
+            if fine {
+                *slot = Some((v, time_us));
+            }
+        }
+    }
+
     /// Checks the angles `[ankle, knee]` (rad) of a sample at `time_us` with their flags (a
     /// non-finite angle counts as invalid). `Ok(true)`: the angles continue the last accepted
     /// ones (or there are none to continue); `Ok(false)`: a jump, the sample's angles are not to
@@ -319,22 +327,18 @@ impl Continuity {
         angles: [f64; 2],
         ok: [bool; 2],
     ) -> Result<bool, Discontinuity> {
-        let ok = [
-            ok[0] && angles[0].is_finite(),
-            ok[1] && angles[1].is_finite(),
-        ];
+        let [a, k] = angles;
+        let ok = [ok[0] && a.is_finite(), ok[1] && k.is_finite()];
         let mut jump: Option<Discontinuity> = None;
-        for k in 0..2 {
-            if let (true, Some(Some((x, t)))) = (ok[k], self.last.get(k)) {
-                let v = angles.get(k).copied().unwrap_or(*x);
-                if jump.is_none() && libm::fabs(v - x) > jump_bound_rad(time_us.saturating_sub(*t))
-                {
+        for ((input, (&v, &fine)), last) in [Input::AnkleAngle, Input::KneeFlexion]
+            .into_iter()
+            .zip(angles.iter().zip(ok.iter()))
+            .zip(self.last.iter())
+        {
+            if let (true, None, Some((x, t))) = (fine, jump, last) {
+                if libm::fabs(v - x) > jump_bound_rad(time_us.saturating_sub(*t)) {
                     jump = Some(Discontinuity {
-                        input: if k == 0 {
-                            Input::AnkleAngle
-                        } else {
-                            Input::KneeFlexion
-                        },
+                        input,
                         from_rad: *x,
                         from_us: *t,
                         to_rad: v,
@@ -348,19 +352,15 @@ impl Continuity {
                 first,
                 last: [None, None],
             });
-            for k in 0..2 {
-                if let (true, Some(slot), Some(v)) = (ok[k], j.last.get_mut(k), angles.get(k)) {
-                    *slot = Some((*v, time_us));
-                }
-            }
+            Self::record(&mut j.last, time_us, angles, ok);
             return Ok(false);
         }
         if let Some(j) = self.jumped.take() {
             // Accepted again: back near the last accepted value (a spike), or the jumped value
             // persisting until the bound reached it (a discontinuity).
-            let k = j.first.input as usize;
-            if let (true, Some(Some((xj, tj))), Some(v)) =
-                (ok.get(k) == Some(&true), j.last.get(k), angles.get(k))
+            let i = usize::from(j.first.input == Input::KneeFlexion);
+            if let (Some(true), Some(Some((xj, tj))), Some(v)) =
+                (ok.get(i).copied(), j.last.get(i), angles.get(i))
             {
                 if libm::fabs(v - xj) <= jump_bound_rad(time_us.saturating_sub(*tj)) {
                     self.jumped = Some(j);
@@ -368,11 +368,7 @@ impl Continuity {
                 }
             }
         }
-        for k in 0..2 {
-            if let (true, Some(slot), Some(v)) = (ok[k], self.last.get_mut(k), angles.get(k)) {
-                *slot = Some((*v, time_us));
-            }
-        }
+        Self::record(&mut self.last, time_us, angles, ok);
         Ok(true)
     }
 }
@@ -485,7 +481,10 @@ impl QuietWindows {
     fn judge(&self) -> Option<QuietLoad> {
         let steady =
             self.ankle.1 - self.ankle.0 < STEADY_RAD && self.knee.1 - self.knee.0 < STEADY_RAD;
-        if !self.all_valid || !steady || !(self.leg_weight_n > 0.0) {
+        if !self.all_valid
+            || !steady
+            || self.leg_weight_n.partial_cmp(&0.0) != Some(core::cmp::Ordering::Greater)
+        {
             return None;
         }
         let (a, k) = (self.ankle, self.knee);

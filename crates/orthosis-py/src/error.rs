@@ -28,6 +28,7 @@ imported!(
     ConfigError,
     FrameError,
     SampleTimeError,
+    PlausibilityError,
 );
 
 /// The one conversion of a core error type into its Python exception.
@@ -74,6 +75,7 @@ pub fn error(_py: Python<'_>, kind: &str, msg: impl Into<String>) -> PyErr {
         "NumericalError" => NumericalError::new_err(msg),
         "ConfigError" => ConfigError::new_err(msg),
         "SampleTimeError" => SampleTimeError::new_err(msg),
+        "PlausibilityError" => PlausibilityError::new_err(msg),
         other => pyo3::exceptions::PyRuntimeError::new_err(format!(
             "internal: no exception class `{other}` in orthosis.errors ({msg})"
         )),

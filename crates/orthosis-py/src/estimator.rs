@@ -3,11 +3,17 @@
 use numpy::ndarray::{Array1, Array2, Array3};
 use numpy::{AllowTypeChange, PyArray1, PyArray2, PyArray3, PyArrayLikeDyn, PyUntypedArrayMethods};
 use orthosis_estimator::grf::InsoleForces;
-use orthosis_estimator::{Estimates, Estimator, EstimatorConfig, InputValidity, Sample};
+use orthosis_estimator::ranges::{
+    self, Cause, Continuity, Discontinuity, OutOfRange, QuietLoad, QuietWindows,
+    MAX_JOINT_SPEED_RAD_S,
+};
+use orthosis_estimator::{
+    Estimates, Estimator, EstimatorConfig, InputValidity, Labelled, Sample, STEP_JITTER_FRACTION,
+};
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyDictMethods};
 
-use crate::error::{py_err, ParameterError, SampleTimeError, ShapeError};
+use crate::error::{py_err, ParameterError, PlausibilityError, SampleTimeError, ShapeError};
 use crate::settings::{self, config_class};
 
 config_class! {
@@ -88,6 +94,13 @@ impl PyEstimates {
 
 /// The estimator bundle: SVF + ID, GRF and the EKF observer, stepped at a fixed dt.
 ///
+/// The sample rate is the configuration's: ``EstimatorConfig(dt=...)`` (s, 1 ms by default);
+/// the API cannot know the data's rate without its times (``run(time_s=...)`` checks them, and
+/// ``orthosis estimate`` takes the rate from a file's timestamps). Implausible input raises
+/// ``PlausibilityError`` (the physical ranges of ``orthosis._core.INPUT_RANGES``: angles in
+/// degrees, forces in kg while standing or sitting still, a jump no joint can make that persists);
+/// an encoder spike is stepped with its angles flagged invalid, as the node treats it.
+///
 /// Parameters
 /// ----------
 /// config : EstimatorConfig, optional
@@ -99,6 +112,201 @@ pub struct PyEstimator {
     /// Where `run()` continues: the time grid's origin (us) and the next sample's index on it
     /// (`None` after `reset()` or a `step()`).
     grid: Option<(u64, u64)>,
+    /// The angles' continuity from sample to sample, across calls (cleared by `reset()`).
+    continuity: Continuity,
+    /// Samples stepped since the start or `reset()`.
+    steps: u64,
+    /// The last `time_s` given to `run()` (its interval to the next call's first is checked).
+    last_time_s: Option<f64>,
+}
+
+/// Largest time (us) a sample may have: the output's `time_us` is int64.
+const MAX_TIME_US: u64 = i64::MAX as u64;
+
+/// An integer time (us) from Python: `ParameterError` outside 0..=int64 max (not a bare
+/// OverflowError), `TypeError` for a non-integer.
+fn time_arg(name: &str, t: &Bound<'_, PyAny>) -> PyResult<u64> {
+    if let Ok(v) = t.extract::<u64>() {
+        if v <= MAX_TIME_US {
+            return Ok(v);
+        }
+    }
+    let text = t.repr().map(|r| r.to_string()).unwrap_or_default();
+    if t.extract::<i128>().is_ok() || t.is_instance_of::<pyo3::types::PyInt>() {
+        return Err(ParameterError::new_err(format!(
+            "`{name}` must be a time of 0..=2**63-1 us, got {text}"
+        )));
+    }
+    Err(pyo3::exceptions::PyTypeError::new_err(format!(
+        "`{name}` must be an integer time (us), got {text}"
+    )))
+}
+
+/// The message of a value out of its physical range.
+fn range_message(where_: &str, e: &OutOfRange, limit_n: f64) -> String {
+    let name = e.input.name();
+    let v = e.value;
+    match (e.cause, e.input.angle_range()) {
+        (Cause::Degrees, _) => format!(
+            "{where_}: column {name}: {} rad: values look like degrees (the angles must be in \
+             radians: np.radians)",
+            g6(v)
+        ),
+        (_, Some(r)) => format!(
+            "{where_}: column {name}: {} rad: outside its physical range {:.2}..{:.2} rad",
+            g6(v),
+            r.lo,
+            r.hi
+        ),
+        (_, None) => format!(
+            "{where_}: column {name}: {} N is beyond {} N: not a force in N (mN? a raw \
+             sensor count?)",
+            g6(v),
+            g6(limit_n)
+        ),
+    }
+}
+
+/// The message of a quiet window whose load is implausible.
+fn quiet_message(q: &QuietLoad, weight_n: f64) -> String {
+    let cause = match (q.low, q.posture) {
+        (true, ranges::Posture::Sitting) => {
+            "the forces look like kg (multiply by 9.81), or the foot is off the ground"
+        }
+        (true, _) => "the forces look like kg (multiply by 9.81), or the body parameters are wrong",
+        (false, _) => "the body mass is too low for these forces, or they are not in N",
+    };
+    format!(
+        "run(): rows {}-{}: toe_normal_n + heel_normal_n: {} still, the insole carries {:.1} N, \
+         {:.0} % of the leg's share of the body weight ({weight_n:.0} N, from the configuration's \
+         body and foot): {cause}",
+        q.first,
+        q.last,
+        q.posture.label(),
+        q.load_n,
+        100.0 * q.fraction
+    )
+}
+
+/// What a discontinuity is, after "where it begins".
+fn jump_text(d: &Discontinuity) -> String {
+    format!(
+        "{} {:.4} rad at {} us -> {:.4} rad at {} us and stays there, faster than a joint moves \
+         ({MAX_JOINT_SPEED_RAD_S} rad/s)",
+        d.input.name(),
+        d.from_rad,
+        d.from_us,
+        d.to_rad,
+        d.at_us
+    )
+}
+
+/// `x` to 6 significant digits, without trailing zeros (Python's `:g` without the exponent).
+fn g6(x: f64) -> String {
+    if x == 0.0 || !x.is_finite() {
+        return format!("{x}");
+    }
+    let digits = (5 - x.abs().log10().floor() as i32).clamp(0, 20) as usize;
+    let t = format!("{x:.digits$}");
+    if t.contains('.') {
+        t.trim_end_matches('0').trim_end_matches('.').to_string()
+    } else {
+        t
+    }
+}
+
+/// The median of `x` (not empty; reorders it).
+fn median(x: &mut [f64]) -> f64 {
+    let mid = x.len() / 2;
+    x.select_nth_unstable_by(mid, f64::total_cmp);
+    x[mid]
+}
+
+impl PyEstimator {
+    /// The leg's share of the body weight (N) of the configuration's body and foot.
+    fn leg_weight_n(&self) -> f64 {
+        ranges::leg_weight_n(&self.cfg.body, &self.cfg.foot)
+    }
+
+    /// `run(time_s=...)`: the data's rate is the configuration's, every interval dt +- 50 %
+    /// (from the previous call's last time too).
+    fn check_times(&self, t: &[f64]) -> PyResult<()> {
+        let dt = self.cfg.dt;
+        let fix = |rate_hz: f64| {
+            format!(
+                "the estimator's dt is {} ms ({} Hz), set by the configuration: build it with \
+                 EstimatorConfig(dt={})",
+                g6(dt * 1e3),
+                g6(1.0 / dt),
+                g6(1.0 / rate_hz)
+            )
+        };
+        if let Some(i) = t.iter().position(|x| !x.is_finite()) {
+            return Err(SampleTimeError::new_err(format!(
+                "run(): time_s[{i}] is {}: the times must be finite (s)",
+                t[i]
+            )));
+        }
+        let mut intervals: Vec<f64> = self.last_time_s.iter().chain(t.iter()).copied().collect();
+        let prev = intervals.clone();
+        for (d, w) in intervals.iter_mut().zip(prev.windows(2)) {
+            *d = w[1] - w[0];
+        }
+        intervals.truncate(prev.len().saturating_sub(1));
+        if intervals.is_empty() {
+            return Ok(());
+        }
+        let offset = usize::from(self.last_time_s.is_none());
+        let mut sorted = intervals.clone();
+        let med = median(&mut sorted);
+        let f = STEP_JITTER_FRACTION;
+        if !(med > dt * (1.0 - f) && med <= dt * (1.0 + f)) {
+            let rate = if med > 0.0 {
+                format!(
+                    "{} Hz (median interval {} ms)",
+                    g6(1.0 / med),
+                    g6(med * 1e3)
+                )
+            } else {
+                format!("not a rate (median interval {} s)", g6(med))
+            };
+            return Err(SampleTimeError::new_err(format!(
+                "run(): time_s: the data's rate is {rate}, but {}",
+                if med > 0.0 {
+                    fix(1.0 / med)
+                } else {
+                    "the times must increase".to_string()
+                }
+            )));
+        }
+        if let Some(k) = intervals
+            .iter()
+            .position(|d| !(*d > dt * (1.0 - f) && *d <= dt * (1.0 + f)))
+        {
+            // interval k ends at row k + offset - 1 of this call (row 0: from the previous call)
+            let row = k + offset;
+            let what = if intervals[k] <= 0.0 {
+                "time must increase".to_string()
+            } else {
+                format!(
+                    "a lost sample is a row flagged invalid (valid=...); {}",
+                    fix(1.0 / med)
+                )
+            };
+            let from = if row == 0 {
+                "the previous call's last time".to_string()
+            } else {
+                format!("row {}", row - 1)
+            };
+            return Err(SampleTimeError::new_err(format!(
+                "run(): time_s: row {row} is {} ms after {from}, not dt = {} ms +- {:.0} %: {what}",
+                g6(intervals[k] * 1e3),
+                g6(dt * 1e3),
+                100.0 * f
+            )));
+        }
+        Ok(())
+    }
 }
 
 /// Sample `k` of a time grid from `origin_us` with step `dt_us` (any positive rate: the times
@@ -139,6 +347,9 @@ impl PyEstimator {
             inner: Box::new(inner),
             cfg,
             grid: None,
+            continuity: Continuity::NEW,
+            steps: 0,
+            last_time_s: None,
         })
     }
 
@@ -156,10 +367,40 @@ impl PyEstimator {
         self.inner.id_settle_samples()
     }
 
-    /// Back to the state before the first sample (the next `run()` starts its time at `t0_us`).
+    /// Back to the state before the first sample (the next `run()` starts its time at `t0_us`,
+    /// and its angles need not continue the previous samples').
     fn reset(&mut self) {
         self.inner.reset();
         self.grid = None;
+        self.continuity = Continuity::NEW;
+        self.steps = 0;
+        self.last_time_s = None;
+    }
+
+    /// Samples stepped since the start or the last `reset()`.
+    #[getter]
+    fn samples_stepped(&self) -> u64 {
+        self.steps
+    }
+
+    fn __repr__(&self) -> String {
+        let c = &self.cfg;
+        let py_bool = |b: bool| if b { "True" } else { "False" };
+        let last = self
+            .inner
+            .previous_time_us()
+            .map_or_else(|| "None".to_string(), |t| t.to_string());
+        format!(
+            "Estimator(dt={:?}, cutoff_hz={:?}, grf_shear={}, model_shear={}, seat='{}', \
+             seat_calibration={}, samples_stepped={}, last_time_us={last})",
+            c.dt,
+            c.cutoff_hz,
+            py_bool(c.grf_shear),
+            py_bool(c.model_shear),
+            c.seat.label(),
+            py_bool(c.seat_calibration),
+            self.steps
+        )
     }
 
     /// Time of the last sample stepped (us), or None before the first and after `reset()`.
@@ -170,12 +411,17 @@ impl PyEstimator {
 
     /// One cycle: angles (rad), insole forces (N), validity flags; returns `Estimates`.
     /// `time_us` must follow the previous sample's by `dt` +- 50 % (`SampleTimeError` otherwise:
-    /// a lost sample is stepped with its flags False, a new recording starts after `reset()`).
+    /// a lost sample is stepped with its flags False, a new recording starts after `reset()`);
+    /// the rate is the configuration's `dt`. A valid input outside its physical range (an angle
+    /// in degrees, a force not in N) raises `PlausibilityError`; an angle that jumps further than
+    /// a joint can move since the last valid sample is stepped flagged invalid (a spike), and
+    /// raises `PlausibilityError` when the following samples continue it (not a continuation:
+    /// `reset()` between recordings). A refused sample leaves the state unchanged.
     #[pyo3(signature = (time_us, ankle_angle, knee_flexion, toe_normal, heel_normal, toe_shear, heel_shear, ankle_valid=true, knee_valid=true, insole_valid=true))]
     #[allow(clippy::too_many_arguments)]
     fn step(
         &mut self,
-        time_us: u64,
+        time_us: &Bound<'_, PyAny>,
         ankle_angle: f64,
         knee_flexion: f64,
         toe_normal: f64,
@@ -186,41 +432,78 @@ impl PyEstimator {
         knee_valid: bool,
         insole_valid: bool,
     ) -> PyResult<PyEstimates> {
-        let s = sample(
-            time_us,
-            [
-                ankle_angle,
-                knee_flexion,
-                toe_normal,
-                heel_normal,
-                toe_shear,
-                heel_shear,
-            ],
-            [ankle_valid, knee_valid, insole_valid],
-        );
-        let e = self.inner.try_step(&s).map_err(py_err)?;
+        let time_us = time_arg("time_us", time_us)?;
+        let row = [
+            ankle_angle,
+            knee_flexion,
+            toe_normal,
+            heel_normal,
+            toe_shear,
+            heel_shear,
+        ];
+        let mut ok = [ankle_valid, knee_valid, insole_valid];
+        self.inner.check_time(time_us).map_err(py_err)?;
+        let limit = ranges::force_limit_n(Some(self.leg_weight_n()));
+        let at = format!("step(time_us={time_us})");
+        ranges::check_sample(&row, ok, limit)
+            .map_err(|e| PlausibilityError::new_err(range_message(&at, &e, limit)))?;
+        let mut continuity = self.continuity;
+        let continues = continuity
+            .check(time_us, [ankle_angle, knee_flexion], [ok[0], ok[1]])
+            .map_err(|d| {
+                PlausibilityError::new_err(format!(
+                    "{at}: does not continue the previous samples: {}: call reset() between \
+                     recordings (or step a faulty reading with its valid flag False)",
+                    jump_text(&d)
+                ))
+            })?;
+        if !continues {
+            ok[0] = false;
+            ok[1] = false;
+        }
+        let e = self
+            .inner
+            .try_step(&sample(time_us, row, ok))
+            .map_err(py_err)?;
+        self.continuity = continuity;
+        self.steps += 1;
         self.grid = None;
+        self.last_time_s = None;
         Ok(PyEstimates(e))
     }
 
     /// Batch over `samples` (N, 6) = [ankle_angle, knee_flexion, toe_normal, heel_normal,
-    /// toe_shear, heel_shear] with optional `valid` (N, 3) bool [ankle, knee, insole]; row n is
-    /// at `t0_us + round(n * dt)` us (dt from the config, any positive rate). Continues from the
+    /// toe_shear, heel_shear] (rad, N) with optional `valid` (N, 3) bool [ankle, knee, insole];
+    /// row n is at `t0_us + round(n * dt)` us. The rate comes from the configuration, not from
+    /// the data: `EstimatorConfig(dt=...)` (s, 1 ms by default, any positive rate); give the
+    /// rows' times as `time_s` (N,) (s) to have them checked against it: the data's rate must
+    /// be the configuration's and every interval dt +- 50 % (`SampleTimeError` otherwise; lost
+    /// samples are rows flagged invalid); the output times stay on the grid. Continues from the
     /// current state: without `t0_us` the time continues the previous call's (0 on a fresh or
     /// reset estimator); a `t0_us` that does not follow the previous sample by dt raises
     /// `SampleTimeError` (call `reset()` first to start a new recording).
+    /// Implausible input raises `PlausibilityError` naming the row, the column and the likely
+    /// cause, and steps nothing: a valid input outside its physical range (angles in degrees,
+    /// forces not in N), a quiet stance or seat whose insole load is not the leg's share of the
+    /// body weight (forces in kg; 0.25 s windows from row 0, `INPUT_RANGES`), an angle jump no
+    /// joint can make (50 rad/s) that the following rows continue: within the batch, not one
+    /// continuous recording; at its first row, not a continuation of the previous call (call
+    /// `reset()` between recordings). A jump the next rows do not continue (an encoder spike) is
+    /// stepped with its angles flagged invalid, as the node does. Rows flagged invalid are not
+    /// checked.
     /// Returns a dict of arrays: time_us, id, grf, obs, disturbance (N, 2), valid (N, 3),
     /// innovation (N, 2) (rad), obs_updated (N,), state (N, 6), svf (N, 2, 3); with
     /// `full=False` only time_us, id, grf, obs, disturbance and valid (less to allocate and fill).
     /// The GIL is released while the samples are stepped.
-    #[pyo3(signature = (samples, valid=None, t0_us=None, full=true))]
+    #[pyo3(signature = (samples, valid=None, t0_us=None, full=true, time_s=None))]
     fn run<'py>(
         &mut self,
         py: Python<'py>,
         samples: PyArrayLikeDyn<'py, f64, AllowTypeChange>,
         valid: Option<PyArrayLikeDyn<'py, bool, AllowTypeChange>>,
-        t0_us: Option<i64>,
+        t0_us: Option<&Bound<'py, PyAny>>,
         full: bool,
+        time_s: Option<PyArrayLikeDyn<'py, f64, AllowTypeChange>>,
     ) -> PyResult<Bound<'py, PyDict>> {
         let shape = samples.shape().to_vec();
         if shape.len() != 2 || shape[1] != 6 {
@@ -249,12 +532,20 @@ impl PyEstimator {
             }
             None => None,
         };
+        let t0_us = t0_us.map(|t| time_arg("t0_us", t)).transpose()?;
         let dt_us = self.cfg.dt * 1e6;
+        if let Some(t) = &time_s {
+            if t.shape() != [n] {
+                return Err(ShapeError::new_err(format!(
+                    "`time_s` must have shape ({n},), got {:?}",
+                    t.shape()
+                )));
+            }
+            let t: Vec<f64> = t.as_array().iter().copied().collect();
+            self.check_times(&t)?;
+        }
         let (origin, k0) = match (t0_us, self.grid, self.inner.previous_time_us()) {
             (Some(t), _, previous) => {
-                let t = u64::try_from(t).map_err(|_| {
-                    ParameterError::new_err(format!("`t0_us` must be a time >= 0 us, got {t}"))
-                })?;
                 if let Some(previous) = previous {
                     self.inner.check_time(t).map_err(|e| {
                         SampleTimeError::new_err(format!(
@@ -269,6 +560,72 @@ impl PyEstimator {
             (None, None, Some(previous)) => (grid_time(previous, 1, dt_us), 0),
             (None, None, None) => (0, 0),
         };
+        if n > 0 && grid_time(origin, k0 + n as u64 - 1, dt_us) > MAX_TIME_US {
+            return Err(ParameterError::new_err(format!(
+                "run(): the last row's time would be beyond 2**63-1 us (t0_us {origin}, {n} rows)"
+            )));
+        }
+        let row_at = |i: usize| -> ([f64; 6], [bool; 3]) {
+            let row = [
+                x[[i, 0]],
+                x[[i, 1]],
+                x[[i, 2]],
+                x[[i, 3]],
+                x[[i, 4]],
+                x[[i, 5]],
+            ];
+            let ok = match &v {
+                Some(v) => [v[[i, 0]], v[[i, 1]], v[[i, 2]]],
+                None => [true; 3],
+            };
+            (row, ok)
+        };
+        // The checks first, on a copy of the continuity: a refused batch steps nothing.
+        let weight = self.leg_weight_n();
+        let limit = ranges::force_limit_n(Some(weight));
+        let mut continuity = self.continuity;
+        let continued = !continuity.is_empty();
+        let mut quiet = QuietWindows::new(self.cfg.dt, weight);
+        let mut first_checked: Option<usize> = None;
+        let mut jump_row: Option<usize> = None;
+        for i in 0..n {
+            let (row, ok) = row_at(i);
+            let t = grid_time(origin, k0 + i as u64, dt_us);
+            ranges::check_sample(&row, ok, limit).map_err(|e| {
+                PlausibilityError::new_err(range_message(&format!("run(): row {i}"), &e, limit))
+            })?;
+            if (ok[0] || ok[1]) && first_checked.is_none() {
+                first_checked = Some(i);
+            }
+            let was_jumping = continuity.jumping();
+            match continuity.check(t, [row[0], row[1]], [ok[0], ok[1]]) {
+                Ok(false) if !was_jumping => jump_row = Some(i),
+                Ok(_) => {}
+                Err(d) => {
+                    let msg = match jump_row {
+                        Some(r) if continued && Some(r) == first_checked => format!(
+                            "run(): row {r} does not continue the previous samples: {}: call \
+                             reset() between recordings",
+                            jump_text(&d)
+                        ),
+                        Some(r) => format!(
+                            "run(): row {r}: {}: not one continuous recording (a faulty sensor: \
+                             flag its rows invalid; recordings joined: run each after reset())",
+                            jump_text(&d)
+                        ),
+                        None => format!(
+                            "run(): the previous call's samples do not continue: {}: call \
+                             reset() between recordings",
+                            jump_text(&d)
+                        ),
+                    };
+                    return Err(PlausibilityError::new_err(msg));
+                }
+            }
+            if let Some(q) = quiet.push(&row, ok) {
+                return Err(PlausibilityError::new_err(quiet_message(&q, weight)));
+            }
+        }
         let mut time = Array1::<i64>::zeros(n);
         let mut id = Array2::<f64>::zeros((n, 2));
         let mut grf = Array2::<f64>::zeros((n, 2));
@@ -282,23 +639,18 @@ impl PyEstimator {
         let mut state = Array2::<f64>::zeros((m, 6));
         let mut svf = Array3::<f64>::zeros((m, 2, 3));
         let est = &mut self.inner;
+        let cont = &mut self.continuity;
         // The loop is pure Rust over borrowed views and owned outputs: other Python threads (the
         // reader and writer of the neighbouring blocks) run meanwhile.
         py.detach(|| {
             for i in 0..n {
-                let row = [
-                    x[[i, 0]],
-                    x[[i, 1]],
-                    x[[i, 2]],
-                    x[[i, 3]],
-                    x[[i, 4]],
-                    x[[i, 5]],
-                ];
-                let ok = match &v {
-                    Some(v) => [v[[i, 0]], v[[i, 1]], v[[i, 2]]],
-                    None => [true; 3],
-                };
+                let (row, mut ok) = row_at(i);
                 let t = grid_time(origin, k0 + i as u64, dt_us);
+                // The same continuity as checked above: a spike's angles are not used.
+                if cont.check(t, [row[0], row[1]], [ok[0], ok[1]]) != Ok(true) {
+                    ok[0] = false;
+                    ok[1] = false;
+                }
                 let e = est.step(&sample(t, row, ok));
                 time[i] = t as i64;
                 for (arr, val) in [
@@ -329,6 +681,10 @@ impl PyEstimator {
             }
         });
         self.grid = Some((origin, k0 + n as u64));
+        self.steps += n as u64;
+        if let Some(t) = &time_s {
+            self.last_time_s = t.as_array().iter().last().copied().or(self.last_time_s);
+        }
         let d = PyDict::new(py);
         d.set_item("time_us", PyArray1::from_owned_array(py, time))?;
         d.set_item("id", PyArray2::from_owned_array(py, id))?;

@@ -11,6 +11,7 @@ mod grf;
 mod model;
 mod node;
 mod params;
+mod ranges;
 mod settings;
 mod svf;
 mod wire;
@@ -22,6 +23,8 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(csv::format_csv, m)?)?;
     m.add_function(wrap_pyfunction!(csv::write_csv, m)?)?;
     m.add_function(wrap_pyfunction!(csv::csv_bad_field_count, m)?)?;
+    m.add_function(wrap_pyfunction!(ranges::quiet_load_check, m)?)?;
+    m.add("INPUT_RANGES", ranges::table(m.py())?)?;
     m.add_class::<params::PyBodyParams>()?;
     m.add_class::<params::PyFootParams>()?;
     m.add_class::<model::PyModel>()?;
