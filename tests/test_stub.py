@@ -293,6 +293,9 @@ CALLS: dict[str, Callable[[dict[str, Any]], Any]] = {
     "format_csv": lambda o: _core.format_csv([np.array([0.5, 1e16]), np.array([True, False])]),
     "write_csv": lambda o: _write_csv_to_devnull(),
     "csv_bad_field_count": lambda o: _core.csv_bad_field_count(STUB, 0),
+    "quiet_load_check": lambda o: _core.quiet_load_check(
+        np.tile([1.745, 1.658, 2.4, 7.9, 0.0, 0.0], (250, 1)), np.ones((250, 3), bool), 1e-3, 504.7
+    ),
     "wire_crc8": lambda o: _core.wire_crc8(b"123456789"),
     "wire_e2e_crc": lambda o: _core.wire_e2e_crc(0x010, DATA),
     "wire_protect": lambda o: _core.wire_protect(0x010, 0, bytes(8)),

@@ -306,7 +306,11 @@ class Estimates:
 
 @final
 class Estimator:
-    """The bundle: SVF + ID, GRF and the EKF observer, stepped at a fixed dt."""
+    """The bundle: SVF + ID, GRF and the EKF observer, stepped at a fixed dt.
+
+    The rate is the configuration's ``EstimatorConfig(dt=...)``; ``run(time_s=...)`` checks the
+    data's times against it. Implausible input raises ``PlausibilityError`` (``INPUT_RANGES``).
+    """
 
     def __new__(cls, config: EstimatorConfig | None = None) -> Self: ...
     @property
@@ -314,6 +318,8 @@ class Estimator:
     @property
     def id_settle_samples(self) -> int: ...
     def reset(self) -> None: ...
+    @property
+    def samples_stepped(self) -> int: ...
     def step(
         self,
         time_us: int,
@@ -333,6 +339,7 @@ class Estimator:
         valid: ArrayLike | None = None,
         t0_us: int | None = None,
         full: bool = True,
+        time_s: ArrayLike | None = None,
     ) -> dict[str, NDArray[Any]]: ...
     @property
     def last_time_us(self) -> int | None: ...
@@ -545,10 +552,15 @@ class NodeCore:
 WIRE_BIT_RATE_BPS: int
 WIRE_PROTOCOL_VERSION: int
 WIRE_RE_ENABLE_KEY: int
+#: The inputs' physical ranges and the checks' thresholds (crates/estimator/src/ranges.rs).
+INPUT_RANGES: dict[str, float | tuple[float, float]]
 
 def format_csv(columns: list[NDArray[Any]]) -> bytes: ...
 def write_csv(fd: int, columns: list[NDArray[Any]]) -> int: ...
 def csv_bad_field_count(path: str | os.PathLike[str], want: int) -> int | None: ...
+def quiet_load_check(
+    samples: ArrayLike, valid: ArrayLike, dt_s: float, leg_weight_n: float
+) -> tuple[str, int, int, float, float, bool] | None: ...
 def wire_crc8(data: bytes | bytearray) -> int: ...
 def wire_e2e_crc(data_id: int, data: bytes | bytearray) -> int: ...
 def wire_protect(data_id: int, counter: int, data: bytes | bytearray) -> bytes: ...

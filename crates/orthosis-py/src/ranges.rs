@@ -10,6 +10,9 @@ use pyo3::types::PyDict;
 
 use crate::error::{ParameterError, ShapeError};
 
+/// A quiet window's verdict: `(posture, first_row, last_row, load_n, fraction, low)`.
+type QuietVerdict = (&'static str, usize, usize, f64, f64, bool);
+
 /// `INPUT_RANGES`: every number of the checks by name (rad, N, s, leg weights; pairs are ranges).
 pub fn table(py: Python<'_>) -> PyResult<Bound<'_, PyDict>> {
     let d = PyDict::new(py);
@@ -62,7 +65,7 @@ pub fn quiet_load_check<'py>(
     valid: PyArrayLikeDyn<'py, bool, AllowTypeChange>,
     dt_s: f64,
     leg_weight_n: f64,
-) -> PyResult<Option<(&'static str, usize, usize, f64, f64, bool)>> {
+) -> PyResult<Option<QuietVerdict>> {
     if !(dt_s.is_finite() && dt_s > 0.0 && leg_weight_n.is_finite() && leg_weight_n > 0.0) {
         return Err(ParameterError::new_err(format!(
             "`dt_s` and `leg_weight_n` must be finite and > 0, got {dt_s} and {leg_weight_n}"

@@ -1,16 +1,30 @@
 """Physical ranges of the inputs: implausible values are an error, not an estimate.
 
-Each check names the column (as the file calls it), the line and the likely cause:
+The ranges and thresholds have one home, the core (``crates/estimator/src/ranges.rs``, read here
+as ``orthosis._core.INPUT_RANGES``), and the quiet-load rule one implementation there
+(``_core.quiet_load_check``), which ``Estimator.run`` applies to its batch too. Each check names the
+column (as the file calls it), the line and the likely cause:
 
 * an angle in a ``_rad`` column outside its range (ankle 0..pi, knee flexion -0.6..2.9 rad) and
   larger than 2 pi in magnitude: "values look like degrees"; an ankle angle in a ``_deg`` column
   whose block median is below pi: "values look like radians";
 * a force beyond six times the leg's weight (at least 5 kN): out of range;
-* while standing still (every 0.25 s window with the knee within 20 deg of straight, the shank
-  within 15 deg of upright and both angles steady to 1 deg), the insole's total normal force must be
-  at least a quarter and at most three times the leg's share of the body weight (``m1 + m2 + m3 +
-  m_foot`` times g, about half the body weight): below, "forces look like kg" (or the body mass is
-  wrong), above, the body mass or the force unit is wrong.
+* in every 0.25 s window of a block with every input valid and both angles steady to 1 deg:
+
+  - standing still (the knee within 20 deg of straight, the shank within 15 deg of upright), the
+    insole's total normal force must be at least a quarter and at most three times the leg's share
+    of the body weight (``m1 + m2 + m3 + m_foot`` times g, about half the body weight): below,
+    "forces look like kg" (or the body mass is wrong), above, the body mass or the force unit is
+    wrong;
+  - sitting still (the knee flexion within 60..120 deg, the shank within 60..130 deg), it must be
+    at least 0.05 of that share, or "forces look like kg". The rule from the model: seated, the
+    foot carries the shank, the foot and the half of the thigh the seat does not, ``(m1 + m2/2 +
+    m_foot) g`` (erratum 2): 104 N with Table 1 "Ref." (``orthosis simulate --scenario noise
+    --record`` reads 103 N on the insole), 0.206 leg shares (504.7 N); with the whole thigh on the
+    seat it would still carry the shank and the foot, ``(m1 + m_foot) g`` = 53.5 N, 0.106 leg
+    shares. The bound is half of that, 0.05: the margin covers a foot partly unloaded and body
+    parameters 2x off, while forces in kg (10.5 N, 0.021 leg shares) are 2.4 times below it. A foot
+    off the ground while seated reads as kg too (the message says so).
 """
 
 from __future__ import annotations
@@ -20,6 +34,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from orthosis import _core
 from orthosis.errors import PlausibilityError
 
 if TYPE_CHECKING:
@@ -27,14 +42,10 @@ if TYPE_CHECKING:
 
 __all__ = ["ANGLE_RANGES_RAD", "Checker"]
 
-#: Physical range of each angle input (rad).
-ANGLE_RANGES_RAD = {"ankle_angle_rad": (0.0, math.pi), "knee_flexion_rad": (-0.6, 2.9)}
-#: Quiet-standing window (s) and its criteria.
-QUIET_WINDOW_S = 0.25
-STANDING_KNEE_RAD = math.radians(20.0)
-STANDING_ANKLE_RAD = (math.radians(75.0), math.radians(105.0))
-STEADY_RAD = math.radians(1.0)
-STANDING_LOAD_FRACTION = (0.25, 3.0)
+#: The core's ranges and thresholds (``orthosis._core.INPUT_RANGES``).
+RANGES = _core.INPUT_RANGES
+#: Physical range of each angle input (rad), from the core.
+ANGLE_RANGES_RAD = {name: RANGES[name] for name in ("ankle_angle_rad", "knee_flexion_rad")}
 
 
 class Checker:
@@ -78,7 +89,7 @@ class Checker:
                 unit = "deg" if deg else "rad"
                 cause = (
                     "values look like degrees (use the _deg column name)"
-                    if not deg and abs(v[i]) > 2 * math.pi
+                    if not deg and abs(v[i]) > RANGES["degrees_above_rad"]
                     else f"outside {lo:.2f}..{hi:.2f} rad"
                 )
                 raise PlausibilityError(
@@ -92,7 +103,9 @@ class Checker:
                     "(use the _rad column name)"
                 )
         forces = b.samples[:, 2:6]
-        limit = max(5000.0, 6.0 * (self.leg_weight_n or 0.0))
+        limit = max(
+            RANGES["force_limit_min_n"], RANGES["force_limit_leg_weights"] * (self.leg_weight_n or 0.0)
+        )
         bad = b.valid[:, 2:3] & (np.abs(forces) > limit)
         if bad.any():
             i, j = (int(x) for x in np.unravel_index(int(np.argmax(bad)), bad.shape))
@@ -106,42 +119,31 @@ class Checker:
         self._standing(b)
 
     def _standing(self, b: StreamBlock) -> None:
+        """The quiet-load check of the core (standing and sitting still) over the block."""
         if self.leg_weight_n is None:
             return
-        w = max(10, round(QUIET_WINDOW_S / self.dt_s))
-        n = b.samples.shape[0] // w
-        if n == 0:
+        hit = _core.quiet_load_check(b.samples, b.valid, self.dt_s, self.leg_weight_n)
+        if hit is None:
             return
-        s = b.samples[: n * w].reshape(n, w, 6)
-        ok = b.valid[: n * w].reshape(n, w, 3).all(axis=(1, 2))
-        ankle, knee = s[:, :, 0], s[:, :, 1]
-        quiet = (
-            ok
-            & (np.abs(knee).max(axis=1) < STANDING_KNEE_RAD)
-            & (ankle.min(axis=1) > STANDING_ANKLE_RAD[0])
-            & (ankle.max(axis=1) < STANDING_ANKLE_RAD[1])
-            & (np.ptp(ankle, axis=1) < STEADY_RAD)
-            & (np.ptp(knee, axis=1) < STEADY_RAD)
-        )
-        if not quiet.any():
-            return
-        load = (s[:, :, 2] + s[:, :, 3]).mean(axis=1)
-        lo, hi = STANDING_LOAD_FRACTION
+        posture, i, j, load, frac, low = hit
+        first = b.line[i]
+        last = b.line[j]
         weight = self.leg_weight_n
-        for i in np.flatnonzero(quiet):
-            frac = load[i] / weight
-            if lo <= frac <= hi:
-                continue
-            first = b.line[i * w]
-            last = b.line[i * w + w - 1]
-            cause = (
-                "the forces look like kg (multiply by 9.81), or the body mass is wrong"
-                if frac < lo
-                else "the body mass is too low for these forces, or they are not in N"
-            )
-            name = "normal_force_n" if self.total_form else "toe_normal_n + heel_normal_n"
+        name = "normal_force_n" if self.total_form else "toe_normal_n + heel_normal_n"
+        if posture == "sitting":
             raise PlausibilityError(
-                f"{self.path}:{first}-{last}: {name}: standing still, the insole carries "
-                f"{load[i]:.1f} N, {100 * frac:.0f} % of the leg's share of the body weight "
-                f"({weight:.0f} N): {cause}"
+                f"{self.path}:{first}-{last}: {name}: sitting still, the insole carries "
+                f"{load:.1f} N, {100 * frac:.1f} % of the leg's share of the body weight "
+                f"({weight:.0f} N), below {100 * RANGES['sitting_load_min_leg_weights']:.0f} %: "
+                "the forces look like kg (multiply by 9.81), or the foot is off the ground"
             )
+        cause = (
+            "the forces look like kg (multiply by 9.81), or the body mass is wrong"
+            if low
+            else "the body mass is too low for these forces, or they are not in N"
+        )
+        raise PlausibilityError(
+            f"{self.path}:{first}-{last}: {name}: standing still, the insole carries "
+            f"{load:.1f} N, {100 * frac:.0f} % of the leg's share of the body weight "
+            f"({weight:.0f} N): {cause}"
+        )
