@@ -29,7 +29,9 @@ def rec() -> dict[str, np.ndarray]:
 def test_degrees_in_run_and_step_name_the_column_the_row_and_the_cause(rec) -> None:
     deg = rec["samples"].copy()
     deg[:, :2] = np.degrees(deg[:, :2])
-    with pytest.raises(orthosis.PlausibilityError, match=r"row 0: column ankle_angle_rad: .*look like degrees"):
+    with pytest.raises(
+        orthosis.PlausibilityError, match=r"row 0: column ankle_angle_rad: .*look like degrees"
+    ):
         orthosis.Estimator().run(deg)
     knee_only = rec["samples"].copy()
     knee_only[:, 1] = np.degrees(knee_only[:, 1])
@@ -52,14 +54,18 @@ def test_degrees_in_run_and_step_name_the_column_the_row_and_the_cause(rec) -> N
 def test_a_force_not_in_newtons_is_refused(rec) -> None:
     s = rec["samples"].copy()
     s[700, 3] *= 1000.0  # mN
-    with pytest.raises(orthosis.PlausibilityError, match=r"row 700: column heel_normal_n: .* not a force in N"):
+    with pytest.raises(
+        orthosis.PlausibilityError, match=r"row 700: column heel_normal_n: .* not a force in N"
+    ):
         orthosis.Estimator().run(s)
 
 
 def test_forces_in_kg_standing_and_sitting_are_refused(rec) -> None:
     kg = rec["samples"].copy()
     kg[:, 2:] /= 9.81
-    with pytest.raises(orthosis.PlausibilityError, match=r"rows 0-249: .*sitting still.*look like kg"):
+    with pytest.raises(
+        orthosis.PlausibilityError, match=r"rows 0-249: .*sitting still.*look like kg"
+    ):
         orthosis.Estimator().run(kg)
     # seated only, 0.45 s
     with pytest.raises(orthosis.PlausibilityError, match="sitting still"):
@@ -96,7 +102,9 @@ def test_the_cli_catches_kg_while_sitting(
 def test_running_a_recording_twice_without_reset_is_an_error(rec) -> None:
     est = orthosis.Estimator()
     est.run(rec["samples"])
-    with pytest.raises(orthosis.PlausibilityError, match=r"row 0 does not continue the previous samples.*reset\(\)"):
+    with pytest.raises(
+        orthosis.PlausibilityError, match=r"row 0 does not continue the previous samples.*reset\(\)"
+    ):
         est.run(rec["samples"])
     assert est.samples_stepped == len(rec["samples"])  # nothing stepped
     est.reset()
@@ -105,14 +113,18 @@ def test_running_a_recording_twice_without_reset_is_an_error(rec) -> None:
     np.testing.assert_array_equal(again["obs"], fresh["obs"])
     # in blocks, one recording continues: identical to one call
     est = orthosis.Estimator()
-    parts = [est.run(rec["samples"][a:b])["obs"] for a, b in ((0, 1000), (1000, 1001), (1001, 3001))]
+    parts = [
+        est.run(rec["samples"][a:b])["obs"] for a, b in ((0, 1000), (1000, 1001), (1001, 3001))
+    ]
     np.testing.assert_array_equal(np.vstack(parts), fresh["obs"])
 
 
 def test_two_recordings_joined_in_one_batch_name_the_row(rec) -> None:
     joined = np.vstack([rec["samples"], rec["samples"]])
     n = len(rec["samples"])
-    with pytest.raises(orthosis.PlausibilityError, match=f"row {n}: .*not one continuous recording"):
+    with pytest.raises(
+        orthosis.PlausibilityError, match=f"row {n}: .*not one continuous recording"
+    ):
         orthosis.Estimator().run(joined)
 
 
@@ -144,7 +156,9 @@ def test_an_encoder_spike_is_flagged_and_the_valid_estimates_stay_true(rec) -> N
 
 def test_run_checks_the_data_rate_against_dt(rec) -> None:
     t = rec["time_us"] * 1e-6
-    with pytest.raises(orthosis.SampleTimeError, match=r"500 Hz.*dt is 1 ms.*EstimatorConfig\(dt=0.002\)"):
+    with pytest.raises(
+        orthosis.SampleTimeError, match=r"500 Hz.*dt is 1 ms.*EstimatorConfig\(dt=0.002\)"
+    ):
         orthosis.Estimator().run(rec["samples"][::2], time_s=t[::2])
     ok = orthosis.Estimator(orthosis.EstimatorConfig(dt=0.002)).run(
         rec["samples"][::2], time_s=t[::2]

@@ -135,7 +135,8 @@ def test_bundle_svf_and_id_use_this_filter(make_path: Any) -> None:
     model = orthosis.Model(body)
     path = make_path(np.array([body.phi1_0, body.phi2_0]), np.deg2rad([90.0, 90.0]), 1.5)
     q = np.array([path(t)[0] for t in np.arange(-0.2, 1.8, DT)])
-    samples = np.column_stack([q[:, 0], q[:, 0] - q[:, 1], np.full((len(q), 4), 250.0)])  # a plausible stance load
+    # 250 N per cell: a plausible stance load (the API refuses a kg-like one)
+    samples = np.column_stack([q[:, 0], q[:, 0] - q[:, 1], np.full((len(q), 4), 250.0)])
     out = orthosis.Estimator().run(samples)
     svf = out["svf"]
     # Same filter, same inputs (phi2 = phi1 - kappa is recomputed from the encoder readings, one

@@ -16,6 +16,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 __all__ = [
+    "INPUT_RANGES",
     "WIRE_BIT_RATE_BPS",
     "WIRE_PROTOCOL_VERSION",
     "WIRE_RE_ENABLE_KEY",
@@ -34,6 +35,7 @@ __all__ = [
     "__version__",
     "csv_bad_field_count",
     "format_csv",
+    "quiet_load_check",
     "wire_alive_counter",
     "wire_crc8",
     "wire_decode",

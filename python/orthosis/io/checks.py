@@ -44,8 +44,22 @@ __all__ = ["ANGLE_RANGES_RAD", "Checker"]
 
 #: The core's ranges and thresholds (``orthosis._core.INPUT_RANGES``).
 RANGES = _core.INPUT_RANGES
+
+
+def _pair(name: str) -> tuple[float, float]:
+    v = RANGES[name]
+    assert isinstance(v, tuple)
+    return v
+
+
+def _number(name: str) -> float:
+    v = RANGES[name]
+    assert isinstance(v, float)
+    return v
+
+
 #: Physical range of each angle input (rad), from the core.
-ANGLE_RANGES_RAD = {name: RANGES[name] for name in ("ankle_angle_rad", "knee_flexion_rad")}
+ANGLE_RANGES_RAD = {name: _pair(name) for name in ("ankle_angle_rad", "knee_flexion_rad")}
 
 
 class Checker:
@@ -89,7 +103,7 @@ class Checker:
                 unit = "deg" if deg else "rad"
                 cause = (
                     "values look like degrees (use the _deg column name)"
-                    if not deg and abs(v[i]) > RANGES["degrees_above_rad"]
+                    if not deg and abs(v[i]) > _number("degrees_above_rad")
                     else f"outside {lo:.2f}..{hi:.2f} rad"
                 )
                 raise PlausibilityError(
@@ -103,9 +117,8 @@ class Checker:
                     "(use the _rad column name)"
                 )
         forces = b.samples[:, 2:6]
-        limit = max(
-            RANGES["force_limit_min_n"], RANGES["force_limit_leg_weights"] * (self.leg_weight_n or 0.0)
-        )
+        per_leg = _number("force_limit_leg_weights") * (self.leg_weight_n or 0.0)
+        limit = max(_number("force_limit_min_n"), per_leg)
         bad = b.valid[:, 2:3] & (np.abs(forces) > limit)
         if bad.any():
             i, j = (int(x) for x in np.unravel_index(int(np.argmax(bad)), bad.shape))
@@ -119,7 +132,7 @@ class Checker:
         self._standing(b)
 
     def _standing(self, b: StreamBlock) -> None:
-        """The quiet-load check of the core (standing and sitting still) over the block."""
+        """Run the core's quiet-load check (standing and sitting still) over the block."""
         if self.leg_weight_n is None:
             return
         hit = _core.quiet_load_check(b.samples, b.valid, self.dt_s, self.leg_weight_n)
@@ -134,7 +147,7 @@ class Checker:
             raise PlausibilityError(
                 f"{self.path}:{first}-{last}: {name}: sitting still, the insole carries "
                 f"{load:.1f} N, {100 * frac:.1f} % of the leg's share of the body weight "
-                f"({weight:.0f} N), below {100 * RANGES['sitting_load_min_leg_weights']:.0f} %: "
+                f"({weight:.0f} N), below {100 * _number('sitting_load_min_leg_weights'):.0f} %: "
                 "the forces look like kg (multiply by 9.81), or the foot is off the ground"
             )
         cause = (
