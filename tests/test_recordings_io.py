@@ -407,12 +407,15 @@ def test_readme_python_example_runs_as_printed(capsys: pytest.CaptureFixture[str
 def test_a_window_without_a_time_column_counts_the_rows_read(tmp_path: Path, motion: dict) -> None:
     """Without time_s a row's time is its index in the file: a window past the first block.
 
-    The file is the 1 kHz motion repeated to 400,000 rows (several blocks of 131,072); the window
+    The file is the 1 kHz motion repeated to 400,000 rows (several blocks of 131,072), every other
+    copy reversed in time (sit down again) so that the angles are continuous (a copy joined to the
+    next, standing to seated in one sample, is refused as not one recording); the window
     [150 s, 160 s] of the file without a time column (rate given) must give the estimates of the
     same window of the file with one, at the same times.
     """
-    reps = -(-400_000 // motion["samples"].shape[0])
-    samples = np.tile(motion["samples"], (reps, 1))[:400_000]
+    there_and_back = np.concatenate([motion["samples"], motion["samples"][::-1]])
+    reps = -(-400_000 // there_and_back.shape[0])
+    samples = np.tile(there_and_back, (reps, 1))[:400_000]
     cols = {n: samples[:, j] for j, n in enumerate(orthosis.recording.SAMPLE_COLUMNS)}
     timed, untimed = tmp_path / "timed.csv", tmp_path / "untimed.csv"
     for path, c in ((timed, {"time_s": np.arange(400_000) * 1e-3, **cols}), (untimed, cols)):
