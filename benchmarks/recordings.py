@@ -52,7 +52,11 @@ print(t2 - t0, t2 - t1, r.ru_utime + r.ru_stime, int(hwm.split()[1]) * 1024)
 
 
 def make_file(path: Path, rows: int) -> None:
-    """Write ``rows`` rows of the noise scenario's sensors, repeated, with a continuing time."""
+    """Write ``rows`` rows of the noise scenario's sensors, repeated, with a continuing time.
+
+    Every other copy runs backwards in time (sitting down again), so the angles are continuous: a
+    copy joined to the next (standing to seated in one sample) is refused as not one recording.
+    """
     import numpy as np
 
     from orthosis.io.output import BlockWriter
@@ -62,6 +66,7 @@ def make_file(path: Path, rows: int) -> None:
 
     r = run_scenario(load_scenario("noise"))
     s, v = r.sensors.samples[:-1], r.sensors.valid[:-1]
+    s, v = np.concatenate([s, s[::-1]]), np.concatenate([v, v[::-1]])
     n = s.shape[0]
     with path.open("wb") as fh:
         w = BlockWriter(fh)

@@ -454,3 +454,28 @@ def test_a_window_without_a_time_column_counts_the_rows_read(tmp_path: Path, mot
     assert b["time_s"][-1] == pytest.approx(160.0, abs=1e-9)
     for name in a.dtype.names:
         np.testing.assert_array_equal(a[name], b[name], err_msg=name)
+
+
+def test_two_recordings_joined_name_the_file_line_of_the_join(
+    tmp_path: Path, motion: dict, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """A recording joined to another is refused at the join's file line, with no output file.
+
+    Seated, then standing in the next sample, past the first block of 131,072 rows.
+    """
+    there_and_back = np.concatenate([motion["samples"], motion["samples"][::-1]])
+    first = np.tile(there_and_back, (-(-150_000 // there_and_back.shape[0]), 1))[:150_000]
+    standing = motion["samples"][-500:]
+    assert np.abs(first[-1, :2] - standing[0, :2]).max() > 0.5  # a jump no joint makes in 1 ms
+    samples = np.concatenate([first, standing])
+    cols = {"time_s": np.arange(samples.shape[0]) * 1e-3}
+    cols |= {c: samples[:, j] for j, c in enumerate(orthosis.recording.SAMPLE_COLUMNS)}
+    path = tmp_path / "joined.csv"
+    write_csv(path, cols)
+    out = tmp_path / "est.csv"
+    assert main(["estimate", str(path), "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1, err
+    # the header is line 1, row k is line k + 2: the join is row 150,000
+    assert f"{path}:150002: " in err and "not one continuous recording" in err, err
+    assert not out.exists()

@@ -167,6 +167,19 @@ fn range_message(where_: &str, e: &OutOfRange, limit_n: f64) -> String {
     }
 }
 
+/// `err` with the batch row it names as its `row` attribute and, for an angle jump, the jump as
+/// `detail` (a caller that knows the rows' file lines names those: `orthosis estimate`).
+fn at_row(py: Python<'_>, err: PyErr, row: usize, detail: Option<&str>) -> PyErr {
+    let value = err.value(py);
+    // Setting an attribute on a fresh exception instance cannot fail in practice; if it did, the
+    // error would still carry its message.
+    let _ = value.setattr("row", row);
+    if let Some(d) = detail {
+        let _ = value.setattr("detail", d);
+    }
+    err
+}
+
 /// The message of a quiet window whose load is implausible.
 fn quiet_message(q: &QuietLoad, weight_n: f64) -> String {
     let cause = match (q.low, q.posture) {
@@ -592,7 +605,8 @@ impl PyEstimator {
             let (row, ok) = row_at(i);
             let t = grid_time(origin, k0 + i as u64, dt_us);
             ranges::check_sample(&row, ok, limit).map_err(|e| {
-                PlausibilityError::new_err(range_message(&format!("run(): row {i}"), &e, limit))
+                let msg = range_message(&format!("run(): row {i}"), &e, limit);
+                at_row(py, PlausibilityError::new_err(msg), i, None)
             })?;
             if (ok[0] || ok[1]) && first_checked.is_none() {
                 first_checked = Some(i);
@@ -602,28 +616,34 @@ impl PyEstimator {
                 Ok(false) if !was_jumping => jump_row = Some(i),
                 Ok(_) => {}
                 Err(d) => {
+                    let detail = jump_text(&d);
                     let msg = match jump_row {
                         Some(r) if continued && Some(r) == first_checked => format!(
                             "run(): row {r} does not continue the previous samples: {}: call \
                              reset() between recordings",
-                            jump_text(&d)
+                            detail
                         ),
                         Some(r) => format!(
                             "run(): row {r}: {}: not one continuous recording (a faulty sensor: \
                              flag its rows invalid; recordings joined: run each after reset())",
-                            jump_text(&d)
+                            detail
                         ),
                         None => format!(
                             "run(): the previous call's samples do not continue: {}: call \
                              reset() between recordings",
-                            jump_text(&d)
+                            detail
                         ),
                     };
-                    return Err(PlausibilityError::new_err(msg));
+                    let err = PlausibilityError::new_err(msg);
+                    return Err(match jump_row {
+                        Some(r) => at_row(py, err, r, Some(&detail)),
+                        None => err,
+                    });
                 }
             }
             if let Some(q) = quiet.push(&row, ok) {
-                return Err(PlausibilityError::new_err(quiet_message(&q, weight)));
+                let err = PlausibilityError::new_err(quiet_message(&q, weight));
+                return Err(at_row(py, err, q.first, None));
             }
         }
         let mut time = Array1::<i64>::zeros(n);

@@ -32,7 +32,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from orthosis.errors import ConfigError, ShapeError
+from orthosis.errors import ConfigError, PlausibilityError, ShapeError
 
 __all__ = [
     "FIGURE_POINTS",
@@ -172,6 +172,27 @@ def reuse_freed_memory() -> None:
     mallopt(m_trim_threshold, 1 << 28)
 
 
+def _at_file_line(
+    exc: PlausibilityError, path: object, lines: NDArray[np.int64]
+) -> PlausibilityError:
+    """Return the core's refusal of a block with the file line of the row it names.
+
+    The file's own checks (:mod:`orthosis.io.checks`) run first; what the core still refuses is an
+    angle that jumps and stays (two recordings joined, a sensor that jumps for good), which only
+    the estimator's continuity check sees, also across two blocks.
+    """
+    row = getattr(exc, "row", None)
+    if row is None or not 0 <= row < len(lines) or lines[row] < 0:
+        return PlausibilityError(f"{path}: {exc}")
+    detail = getattr(exc, "detail", None)
+    if detail is None:
+        return PlausibilityError(f"{path}:{lines[row]}: {exc}")
+    return PlausibilityError(
+        f"{path}:{lines[row]}: {detail}: not one continuous recording (a faulty sensor: flag its "
+        "rows invalid; recordings joined: estimate each on its own)"
+    )
+
+
 def check_cutoff(cutoff_hz: float, dt_s: float, path: object) -> None:
     """Raise a ConfigError that says how to fix an SVF cutoff at or above Nyquist.
 
@@ -301,9 +322,15 @@ def estimate_file(
         behind = None if writer is None else _WriteBehind(writer.write, writer.close)
         try:
             for block in _read_ahead(stream):
-                e = est.run(
-                    block.samples, block.valid, t0_us=stream.t0_us if first else None, full=False
-                )
+                try:
+                    e = est.run(
+                        block.samples,
+                        block.valid,
+                        t0_us=stream.t0_us if first else None,
+                        full=False,
+                    )
+                except PlausibilityError as exc:
+                    raise _at_file_line(exc, path, block.line) from None
                 first = False
                 if behind is not None:
                     cols = estimate_columns(e)
