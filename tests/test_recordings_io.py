@@ -479,3 +479,25 @@ def test_two_recordings_joined_name_the_file_line_of_the_join(
     # the header is line 1, row k is line k + 2: the join is row 150,000
     assert f"{path}:150002: " in err and "not one continuous recording" in err, err
     assert not out.exists()
+
+
+def test_obs_flagged_valid_after_any_start_is_within_4_nm(motion: dict) -> None:
+    """A recording cut anywhere (mid-rise too): OBS is valid only once its start has converged.
+
+    The EKF starts at rest; a start at rest (both angles within 2 mrad over ID's 64-sample window)
+    is valid from sample 63 on, any other after the 0.5 s window. Wherever the flag says valid, the
+    OBS knee torque is within 4 N m of the truth (the run from the seated start: 2.7 N m); before
+    the window a start at 1.0 s was 162 N m off while flagged valid.
+    """
+    worst = 0.0
+    starts = {"rest": 0, "moving": 0}
+    for start in range(0, motion["samples"].shape[0] - 600, 100):
+        e = orthosis.Estimator().run(motion["samples"][start:])
+        ok = e["valid"][:, 2]
+        first = int(np.argmax(ok))
+        assert first in (63, 500), (start, first)
+        starts["rest" if first == 63 else "moving"] += 1
+        err = np.abs(e["obs"][:, 1] - motion["ref"][start:])
+        worst = max(worst, float(err[ok].max()))
+    assert worst <= 4.0, worst
+    assert starts["rest"] >= 5 and starts["moving"] >= 5, starts

@@ -344,8 +344,31 @@ pub struct Estimator {
     id_settle: u32,
     /// Consecutive predict-only samples of the observer (saturating).
     predict_run: u32,
-    /// Valid samples the observer still needs after a long predict-only run.
+    /// Valid samples the observer still needs after a long predict-only run or a start.
     obs_recover: u32,
+    /// Samples the observer's estimate is invalid after a start not at rest
+    /// ([`OBS_START_SETTLE_S`]).
+    obs_start_settle: u32,
+    /// While the start's rest window runs: its samples so far and the angles' range.
+    rest_watch: Option<RestWatch>,
+}
+
+/// [`OBS_START_SETTLE_S`] in samples of `dt` (rounded up; at least one).
+fn obs_start_settle_samples(dt: f64) -> u32 {
+    let n = libm::ceil(OBS_START_SETTLE_S / dt - 1e-9);
+    if n.is_finite() && n >= 1.0 {
+        n.min(f64::from(u32::MAX / 2)) as u32
+    } else {
+        1
+    }
+}
+
+/// The start's rest window ([`OBS_REST_SPREAD_RAD`]): samples so far and the angles' range.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct RestWatch {
+    samples: u32,
+    min: Vector2,
+    max: Vector2,
 }
 
 /// The observer's estimate stays valid through at most this many consecutive predict-only
@@ -358,6 +381,26 @@ pub const OBS_MAX_PREDICT_SAMPLES: u32 = 5;
 
 /// Upper bound of the observer's recovery window after a long predict-only run (samples).
 pub const OBS_RECOVER_MAX_SAMPLES: u32 = 100;
+
+/// After a start that is not at rest the observer's estimate is invalid for this long (s;
+/// samples: rounded up at the configured `dt`, [`Estimator::obs_start_settle_samples`]). The
+/// EKF starts at rest on the first angles (`w = 0`, `z = 0`, section 5): a start mid-motion (a
+/// recording cut mid-rise, a restart while moving) leaves it far off until it has converged.
+/// Measured on every 20th start point of the `noise`, `mismatch`, `cop-step` and
+/// `initial-angles` scenarios at 1 kHz: the OBS knee torque differs from the run started seated
+/// by up to 111 N m 100 samples after the start, 20.7 N m after 200, 11.1 after 300, 2.0 after
+/// 400 and 1.3 after 500 (the EKF's convergence is a time, so the window is one too).
+pub const OBS_START_SETTLE_S: f64 = 0.5;
+
+/// A start is at rest when both angles (`phi1`, `phi2`) stay within this spread (rad) over the
+/// ID's settling window after it ([`Estimator::id_settle_samples`], both angles valid
+/// throughout); the observer's estimate is then valid from the window's last sample on, as ID's.
+/// Measured on every 10th start point of `noise`, `initial-angles` and `cop-step` whose first 64
+/// samples stay within 2 mrad (the `noise` scenario's encoder noise spreads 1.4 mrad at rest):
+/// from the 64th sample on the OBS knee torque is within 4.2 N m of the truth (worst: standing,
+/// against 2.8 N m for the run started seated there). Any other start waits out
+/// [`OBS_START_SETTLE_S`].
+pub const OBS_REST_SPREAD_RAD: f64 = 0.002;
 
 impl Estimator {
     /// Builds the bundle; validates the configuration ([`Settings::validate`]).
@@ -396,6 +439,8 @@ impl Estimator {
             id_settle: svf.settle_samples(),
             predict_run: 0,
             obs_recover: 0,
+            obs_start_settle: obs_start_settle_samples(cfg.dt),
+            rest_watch: None,
         })
     }
 
@@ -471,12 +516,21 @@ impl Estimator {
         self.angles_run = 0;
         self.predict_run = 0;
         self.obs_recover = 0;
+        self.rest_watch = None;
     }
 
     /// Samples the ID estimate needs with both angles valid, after the start or a lost angle,
     /// before it is flagged valid (the SVF's settling, [`Svf::settle_samples`]).
     pub fn id_settle_samples(&self) -> u32 {
         self.id_settle
+    }
+
+    /// Samples after a start not at rest during which the observer's estimate is invalid
+    /// ([`OBS_START_SETTLE_S`] at the configured `dt`, rounded up): its first valid sample is
+    /// then the one this many samples after the first. A start at rest
+    /// ([`OBS_REST_SPREAD_RAD`]) is valid from sample `id_settle_samples() - 1` on.
+    pub fn obs_start_settle_samples(&self) -> u32 {
+        self.obs_start_settle
     }
 
     /// The time of the previous sample given to [`Self::step`] (us), `None` before the first
@@ -589,10 +643,22 @@ impl Estimator {
         // Settling (honest validity): ID is valid only once both angles have been valid for the
         // SVF's settling window; the observer through a short predict-only run only, and after a
         // long one once it has recovered.
+        if !self.started {
+            // The EKF starts at rest on this sample: valid once the start proves to be at rest,
+            // or once it has converged (the start's window is not shortened by what follows).
+            self.obs_recover = self.obs_start_settle.saturating_add(1);
+            self.rest_watch = Some(RestWatch {
+                samples: 0,
+                min: q_meas,
+                max: q_meas,
+            });
+        }
         if both {
             self.angles_run = self.angles_run.saturating_add(1);
             if self.predict_run > OBS_MAX_PREDICT_SAMPLES {
-                self.obs_recover = self.predict_run.min(OBS_RECOVER_MAX_SAMPLES);
+                self.obs_recover = self
+                    .obs_recover
+                    .max(self.predict_run.min(OBS_RECOVER_MAX_SAMPLES));
             } else if self.obs_recover > 0 {
                 self.obs_recover -= 1;
             }
@@ -600,6 +666,23 @@ impl Estimator {
         } else {
             self.angles_run = 0;
             self.predict_run = self.predict_run.saturating_add(1);
+        }
+        if let Some(mut w) = self.rest_watch {
+            self.rest_watch = None;
+            if both {
+                w.samples = w.samples.saturating_add(1);
+                w.min = w.min.inf(&q_meas);
+                w.max = w.max.sup(&q_meas);
+                let spread = (w.max - w.min).max();
+                if spread > OBS_REST_SPREAD_RAD {
+                    // moving: the start's full window stands
+                } else if w.samples >= self.id_settle {
+                    self.obs_recover = 0; // at rest throughout: the EKF started right
+                } else {
+                    self.rest_watch = Some(w);
+                }
+            }
+            // a lost angle in the window: not known to be at rest, the full window stands
         }
         let id_settled = self.angles_run >= self.id_settle;
         let obs_settled = self.predict_run <= OBS_MAX_PREDICT_SAMPLES && self.obs_recover == 0;

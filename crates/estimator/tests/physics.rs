@@ -259,3 +259,55 @@ proptest! {
         }
     }
 }
+
+/// The OBS validity flags of 2000 samples when `angles(k)` (phi1, knee flexion) are fed from a
+/// start, with the seated forces and `valid(k)` for both angles.
+fn obs_valid_flags(angles: impl Fn(u64) -> (f64, f64), valid: impl Fn(u64) -> bool) -> Vec<bool> {
+    let body = BodyParams::reference();
+    let mut est = Estimator::new(EstimatorConfig::default()).unwrap();
+    (0..2000)
+        .map(|k| {
+            let mut s = static_sample(k, &body, 0.0);
+            (s.ankle_angle_rad, s.knee_flexion_rad) = angles(k);
+            s.valid.ankle = valid(k);
+            s.valid.knee = valid(k);
+            est.step(&s).obs_valid
+        })
+        .collect()
+}
+
+fn first_valid(flags: &[bool]) -> Option<usize> {
+    flags.iter().position(|&v| v)
+}
+
+#[test]
+fn obs_is_valid_after_a_start_at_rest_with_id_and_after_its_window_otherwise() {
+    let est = Estimator::new(EstimatorConfig::default()).unwrap();
+    let (settle, window) = (
+        est.id_settle_samples() as usize,
+        est.obs_start_settle_samples() as usize,
+    );
+    assert_eq!((settle, window), (64, 500)); // 8 SVF time constants; 0.5 s at 1 kHz
+    let body = BodyParams::reference();
+    let v = body.values();
+    let seated = (v.phi1_0, v.phi1_0 - v.phi2_0);
+    // At rest (within the 2 mrad spread, here 1.5 mrad of noise-like wobble): valid with ID.
+    let wobble = |k: u64| {
+        let d = if k % 2 == 0 { 0.75e-3 } else { -0.75e-3 };
+        (seated.0 + d, seated.1 + d) // phi1 spreads 1.5 mrad, phi2 = phi1 - flexion none
+    };
+    assert_eq!(first_valid(&obs_valid_flags(wobble, |_| true)), Some(settle - 1));
+    // Moving at 0.1 rad/s (6.4 mrad over the window): the whole window, then valid throughout.
+    let moving = |k: u64| (seated.0 - 1e-4 * k as f64, seated.1 - 1e-4 * k as f64);
+    let flags = obs_valid_flags(moving, |_| true);
+    assert_eq!(first_valid(&flags), Some(window));
+    assert!(flags[window..].iter().all(|&v| v));
+    // At rest but an angle lost inside the rest window: not known to be at rest (the window
+    // counts valid samples: one more).
+    assert_eq!(first_valid(&obs_valid_flags(|_| seated, |k| k != 10)), Some(window + 1));
+    // A lost run after the rest window (20 samples) costs its own recovery (as long as the run),
+    // not a new start window.
+    let flags = obs_valid_flags(|_| seated, |k| !(100..120).contains(&k));
+    assert_eq!(first_valid(&flags), Some(settle - 1));
+    assert!(!flags[119] && !flags[120 + 19] && flags[120 + 20]);
+}

@@ -254,7 +254,12 @@ impl Supervisor {
                     EstimatorState::Init
                 } else if h.calibrating {
                     EstimatorState::Calibrating
-                } else if self.cycles_since_start >= self.cfg.startup_cycles && self.all_valid(h) {
+                } else if self.cycles_since_start >= self.cfg.startup_cycles
+                    && self.all_valid(h)
+                    && h.estimate.bad_cycles == 0
+                {
+                    // (and the estimate the command follows valid: after a start that is not at
+                    // rest the observer's window, OBS_START_SETTLE_S, outlasts the wait)
                     EstimatorState::Assist
                 } else {
                     EstimatorState::Standby

@@ -32,8 +32,8 @@
 //! code and is latched: only an accepted re-enable frame starts a self-check, which restarts the
 //! filters and then needs `self_check_cycles` consecutive cycles with every input valid, a
 //! healthy observer and the command at zero (a cycle with a non-zero command restarts the count;
-//! an unhealthy one fails the check); then the node goes to STANDBY, waits `startup_cycles` and
-//! assists again, ramping the gain in. A re-enable in a cycle that carries an immediate fault
+//! an unhealthy one fails the check); then the node goes to STANDBY, waits `startup_cycles` (and
+//! for the estimate it follows to be valid) and assists again, ramping the gain in. A re-enable in a cycle that carries an immediate fault
 //! starts nothing.
 
 mod health;
@@ -69,7 +69,9 @@ pub struct SupervisorConfig {
     pub safe_stop_ramp_static_s: f64,
     /// |command| (N m) at or above which the wearer counts as supported (the rising ramp).
     pub support_threshold_nm: f64,
-    /// Cycles after the first valid sample before assisting (the observer's start-up transient).
+    /// Cycles after the first valid sample before assisting (the observer's start-up transient);
+    /// the node also waits for the estimate it follows to be valid (after a start that is not at
+    /// rest, the observer's `OBS_START_SETTLE_S`).
     pub startup_cycles: u32,
     /// Largest plausible joint speed (rad/s) for the angle-change check.
     pub max_joint_speed_rad_s: f64,
