@@ -11,6 +11,7 @@ of pressure. Every physical quantity comes from the Rust core.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -19,6 +20,13 @@ from numpy.typing import NDArray
 from orthosis._core import FootParams, Model
 from orthosis.errors import ConfigError
 from orthosis.sim.controller import ComputedTorqueController
+
+#: A long run's progress callback: ``progress(done, total)`` (samples, for the plant and the
+#: sensors; cycles for the rig; draws for a Monte Carlo study).
+Progress = Callable[[int, int], None]
+#: The simulator and the rig call their progress callback every this many samples (and at the
+#: end): at 1 kHz about 20 calls per second of wall time, which costs nothing measurable.
+PROGRESS_EVERY = 2048
 
 
 @dataclass(frozen=True)
@@ -249,6 +257,7 @@ def simulate_plant(
     foot: FootParams,
     duration_s: float = 3.0,
     dt_s: float = 0.001,
+    progress: Progress | None = None,
 ) -> PlantRecord:
     """Integrate the closed loop with RK4 and record the truth at every sample.
 
@@ -264,6 +273,9 @@ def simulate_plant(
         Simulated time in s; ``round(duration_s / dt_s) + 1`` samples are recorded (3001 for 3 s).
     dt_s : float
         Step and sample period in s (1 ms).
+    progress : callable, optional
+        Called as ``progress(done, total)`` (samples) every :data:`PROGRESS_EVERY` samples and
+        at the end.
 
     Returns
     -------
@@ -276,23 +288,38 @@ def simulate_plant(
     n_steps = round(duration_s / dt_s)
     if abs(n_steps * dt_s - duration_s) > 1e-9 * max(1.0, duration_s):
         raise ConfigError(f"plant: duration_s={duration_s} is not a multiple of dt_s={dt_s}")
-    samples = []
-    for k in range(n_steps + 1):
-        samples.append(plant.sample())
+    n = n_steps + 1
+    # Written in place, row by row: a list of per-sample records (eight small arrays each) took
+    # about ten times the memory of these arrays.
+    time_us = np.empty(n, dtype=np.int64)
+    q, qd, qdd, torque, seat, ankle, ground = (np.empty((n, 2)) for _ in range(7))
+    cop = np.empty(n)
+    for k in range(n):
+        s = plant.sample()
+        time_us[k] = s.time_us
+        q[k] = s.q
+        qd[k] = s.qd
+        qdd[k] = s.qdd
+        torque[k] = s.torque_nm
+        seat[k] = s.seat_force_n
+        ankle[k] = s.ankle_force_n
+        ground[k] = s.ground_force_n
+        cop[k] = s.cop_m
         if k < n_steps:
             plant.step()
-    time_us = np.array([s.time_us for s in samples], dtype=np.int64)
+        if progress is not None and ((k + 1) % PROGRESS_EVERY == 0 or k + 1 == n):
+            progress(k + 1, n)
     q_ref, _, _ = controller.reference.evaluate(time_us.astype(np.float64) * 1e-6)
     return PlantRecord(
         time_us=time_us,
-        q=np.array([s.q for s in samples]),
-        qd=np.array([s.qd for s in samples]),
-        qdd=np.array([s.qdd for s in samples]),
+        q=q,
+        qd=qd,
+        qdd=qdd,
         q_reference=q_ref,
-        torque_nm=np.array([s.torque_nm for s in samples]),
-        seat_force_n=np.array([s.seat_force_n for s in samples]),
-        ankle_force_n=np.array([s.ankle_force_n for s in samples]),
-        ground_force_n=np.array([s.ground_force_n for s in samples]),
-        cop_m=np.array([s.cop_m for s in samples]),
+        torque_nm=torque,
+        seat_force_n=seat,
+        ankle_force_n=ankle,
+        ground_force_n=ground,
+        cop_m=cop,
         dt_s=dt_s,
     )

@@ -17,7 +17,7 @@ from numpy.typing import NDArray
 
 from orthosis._core import Estimator, EstimatorConfig
 from orthosis.metrics import KNEE, STANDING_WINDOW_US, TorqueMetrics, knee_metrics
-from orthosis.sim.plant import PlantRecord, simulate_plant
+from orthosis.sim.plant import PlantRecord, Progress, simulate_plant
 from orthosis.sim.scenarios import Scenario
 from orthosis.sim.sensors import SensorRecord, measure
 
@@ -116,13 +116,15 @@ def plant_key(scenario: Scenario) -> str:
     return json.dumps([t["plant"], t["controller"], t["foot"]], sort_keys=True)
 
 
-def simulate_truth(scenario: Scenario) -> PlantRecord:
+def simulate_truth(scenario: Scenario, progress: Progress | None = None) -> PlantRecord:
     """Simulate the scenario's plant under its human controller.
 
     Parameters
     ----------
     scenario : Scenario
         The scenario.
+    progress : callable, optional
+        ``progress(done, total)`` in samples (:func:`~orthosis.sim.plant.simulate_plant`).
 
     Returns
     -------
@@ -137,10 +139,13 @@ def simulate_truth(scenario: Scenario) -> PlantRecord:
         scenario.foot(),
         duration_s=c["duration_s"],
         dt_s=c["dt_s"],
+        progress=progress,
     )
 
 
-def sense(scenario: Scenario, truth: PlantRecord) -> SensorRecord:
+def sense(
+    scenario: Scenario, truth: PlantRecord, progress: Progress | None = None
+) -> SensorRecord:
     """Read `truth` through the scenario's sensors, with its seeded noise.
 
     Parameters
@@ -149,6 +154,8 @@ def sense(scenario: Scenario, truth: PlantRecord) -> SensorRecord:
         The scenario (sensor settings and seed).
     truth : PlantRecord
         The simulated truth.
+    progress : callable, optional
+        ``progress(done, total)`` in samples (:func:`~orthosis.sim.sensors.measure`).
 
     Returns
     -------
@@ -156,7 +163,11 @@ def sense(scenario: Scenario, truth: PlantRecord) -> SensorRecord:
         The readings.
     """
     return measure(
-        truth, scenario.sensor_settings(), scenario.foot(), np.random.default_rng(scenario.seed)
+        truth,
+        scenario.sensor_settings(),
+        scenario.foot(),
+        np.random.default_rng(scenario.seed),
+        progress,
     )
 
 
@@ -210,6 +221,7 @@ def run_scenario(
     scenario: Scenario,
     truth: PlantRecord | None = None,
     config: EstimatorConfig | None = None,
+    progress: Progress | None = None,
 ) -> ScenarioResult:
     """Run one scenario: plant (unless given), sensors, estimators, metrics.
 
@@ -222,6 +234,10 @@ def run_scenario(
     config : orthosis.EstimatorConfig, optional
         The estimators' configuration instead of the scenario's (a subject file's, an
         identified model's).
+    progress : callable, optional
+        ``progress(done, total)`` of the sensors, in samples (for the plant's, simulate it with
+        :func:`simulate_truth` and pass it as `truth`). The estimators run in one call into the
+        core: about 1 % of a run's time, so they report no progress of their own.
 
     Returns
     -------
@@ -230,7 +246,7 @@ def run_scenario(
     """
     if truth is None:
         truth = simulate_truth(scenario)
-    sensors = sense(scenario, truth)
+    sensors = sense(scenario, truth, progress)
     cfg = scenario.estimator_config() if config is None else config
     estimates, seat_angles = estimate(cfg, sensors)
     return ScenarioResult(

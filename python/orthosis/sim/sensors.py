@@ -29,7 +29,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from orthosis._core import FootParams
 from orthosis.errors import ConfigError, check_finite_fields
-from orthosis.sim.plant import PlantRecord
+from orthosis.sim.plant import PROGRESS_EVERY, PlantRecord, Progress
 
 
 @dataclass(frozen=True)
@@ -319,6 +319,7 @@ def measure(
     settings: SensorSettings,
     foot: FootParams,
     rng: np.random.Generator,
+    progress: Progress | None = None,
 ) -> SensorRecord:
     """Produce the encoder and insole readings of a simulated run.
 
@@ -332,6 +333,9 @@ def measure(
         The true insole geometry (where the toe and heel cells really are).
     rng : numpy.random.Generator
         Source of the noise: five standard normals per sample (see :class:`SensorStream`).
+    progress : callable, optional
+        Called as ``progress(done, total)`` (samples) every
+        :data:`~orthosis.sim.plant.PROGRESS_EVERY` samples and at the end.
 
     Returns
     -------
@@ -339,18 +343,27 @@ def measure(
         The readings, identical to a :class:`SensorStream` fed sample by sample.
     """
     stream = SensorStream(settings, foot, rng, truth.dt_s)
-    readings = [
-        stream.read(
+    n = truth.time_us.shape[0]
+    # Written in place, row by row (a list of per-sample readings took several times the memory).
+    samples = np.empty((n, 6), dtype=np.float64)
+    q = np.empty((n, 2), dtype=np.float64)
+    ground = np.empty((n, 2), dtype=np.float64)
+    cop = np.empty(n, dtype=np.float64)
+    for k in range(n):
+        r = stream.read(
             int(truth.time_us[k]), truth.q[k], truth.ground_force_n[k], float(truth.cop_m[k])
         )
-        for k in range(truth.time_us.shape[0])
-    ]
-    n = len(readings)
+        samples[k] = r.sample
+        q[k] = r.q
+        ground[k] = r.ground_force_n
+        cop[k] = r.cop_m
+        if progress is not None and ((k + 1) % PROGRESS_EVERY == 0 or k + 1 == n):
+            progress(k + 1, n)
     return SensorRecord(
         time_us=truth.time_us.copy(),
-        samples=np.array([r.sample for r in readings], dtype=np.float64),
+        samples=samples,
         valid=np.ones((n, 3), dtype=bool),
-        q=np.array([r.q for r in readings], dtype=np.float64),
-        ground_force_n=np.array([r.ground_force_n for r in readings], dtype=np.float64),
-        cop_m=np.array([r.cop_m for r in readings], dtype=np.float64),
+        q=q,
+        ground_force_n=ground,
+        cop_m=cop,
     )
