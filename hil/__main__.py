@@ -9,7 +9,11 @@
     Replays a log written by ``run --log`` through a fresh node core and checks that every command
     comes out bit for bit the same.
 
-Errors in the user's input end with a one-line message on stderr and exit status 2.
+Errors in the user's input end with a one-line message on stderr and exit status 2; a run
+longer than the simulator's cap (:data:`orthosis.sim.limits.MAX_DURATION_S`, ``--duration`` or
+``--set controller.duration_s``) is refused so before any work. A long run draws its progress
+with tqdm on stderr (on a terminal, or with ``--progress``), and ``--out`` receives its files only
+when the run has succeeded.
 """
 
 from __future__ import annotations
@@ -25,7 +29,10 @@ from typing import Any, TextIO
 from hil.faults import FAULT_HELP as _FAULT_HELP
 from orthosis.cli import app
 from orthosis.cli.app import EXIT_USAGE, Command, CommandLine
+from orthosis.cli.outdir import staged_output
+from orthosis.cli.progress import Bars, add_progress
 from orthosis.errors import OrthosisError
+from orthosis.sim.limits import duration_cap_help
 
 __all__ = ["CLI", "EXIT_USAGE", "main", "print_tables"]
 
@@ -64,7 +71,12 @@ def _configure_run(p: argparse.ArgumentParser) -> None:
         help="closed-loop lockstep runs over a range of ratios: where the loop stops being "
         "stable (command RMS above 50 Hz >= 1 %% of its RMS)",
     )
-    app.add_number(p, "--duration", metavar="S", help="duration, s (default 3)")
+    app.add_number(
+        p,
+        "--duration",
+        metavar="S",
+        help=f"simulated duration, s (default: the scenario's, 3); {duration_cap_help()}",
+    )
     p.add_argument(
         "--neural-delay",
         type=float,
@@ -88,7 +100,11 @@ def _configure_run(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--fault", action="append", default=[], metavar="SPEC", help="inject a fault (below)"
     )
-    app.add_overrides(p, "override a scenario value (as in `orthosis simulate`)")
+    app.add_overrides(
+        p,
+        "override a scenario value (as in `orthosis simulate`); controller.duration_s: "
+        f"{duration_cap_help()}",
+    )
     p.add_argument("--seed", type=int, default=None, help="seed of the noise and the faults")
     app.add_subject(
         p,
@@ -96,6 +112,7 @@ def _configure_run(p: argparse.ArgumentParser) -> None:
         "node checks it",
     )
     app.add_close_guard(p)
+    add_progress(p)
 
 
 def _configure_replay(r: argparse.ArgumentParser) -> None:
@@ -142,13 +159,13 @@ def _config(args: argparse.Namespace, **changes: Any) -> Any:
 
 
 def _check_fault_windows(config: Any) -> None:
-    """Refuse a fault scheduled at or after the end of the run (it would inject nothing)."""
-    from orthosis.sim.scenarios import load_scenario
+    """Refuse a fault scheduled at or after the end of the run (it would inject nothing).
 
-    duration_s = config.duration_s
-    if duration_s is None:
-        scenario = load_scenario(config.scenario, dict(config.overrides), seed=config.seed)
-        duration_s = float(scenario.table["controller"]["duration_s"])
+    Resolves the scenario as the rig will (:meth:`RigConfig.load_scenario`), so a duration above
+    the cap is refused here too, before any work.
+    """
+    scenario = config.load_scenario()
+    duration_s = float(scenario.table["controller"]["duration_s"])
     for fault in config.faults:
         start = getattr(fault, "start_us", None)
         if start is not None and start >= duration_s * 1e6:
@@ -275,17 +292,23 @@ def _run_rig(args: argparse.Namespace) -> int:
 
     if args.assist_sweep:
         return _run_sweep(args)
-    result = run(_config(args))
-    doc = result.to_json()
+    config = _config(args)
     if args.out is not None:
-        args.out.mkdir(parents=True, exist_ok=True)
+        from orthosis.cli.outdir import check_out_dir
+
+        check_out_dir(args.out)  # before the run, not after it
+    with Bars(args.progress) as bars:
+        result = run(config, progress=bars.stage)
+    doc = result.to_json()
+    figures: list[Path] = []
+    if args.out is not None:
         from hil.report import save_figure
 
         name = result.scenario.name
-        (args.out / f"hil-{name}.json").write_text(json.dumps(doc, indent=2) + "\n")
-        figures = save_figure(result, args.out / f"hil-{name}")
-    else:
-        figures = []
+        with staged_output(args.out) as staging:
+            (staging / f"hil-{name}.json").write_text(json.dumps(doc, indent=2) + "\n")
+            staged = save_figure(result, staging / f"hil-{name}")
+        figures = [args.out / f.name for f in staged]
     if args.json:
         sys.stdout.write(json.dumps(doc, indent=2) + "\n")
     else:

@@ -13,6 +13,7 @@ from hil.faults import FaultSpec
 from orthosis import _core
 from orthosis.errors import ConfigError
 from orthosis.node import DEFAULT_CLOSE_GUARD_US
+from orthosis.sim.limits import check_duration
 from orthosis.sim.scenarios import Scenario, load_scenario
 
 __all__ = ["ESTIMATORS", "RigConfig", "node_config"]
@@ -34,7 +35,8 @@ class RigConfig:
     seed : int, optional
         Overrides the scenario's seed (sensor noise; the faults' decisions use it too).
     duration_s : float, optional
-        Overrides the scenario's duration, s.
+        Overrides the scenario's duration, s; at most
+        :data:`orthosis.sim.limits.MAX_DURATION_S` (the simulator's cap: one home).
     paced : bool
         Wall clock at 1 kHz instead of lockstep.
     closed_loop : bool
@@ -94,17 +96,30 @@ class RigConfig:
             math.isfinite(self.duration_s) and self.duration_s > 0.0
         ):
             raise ConfigError(f"--duration must be > 0 s, got {self.duration_s}")
+        if self.duration_s is not None:
+            check_duration(self.duration_s, "--duration")
         if self.paced and self.call_cost_us != 0.0:
             raise ConfigError("call_cost_us is simulated time: lockstep only")
         if self.paced and any(f.kind == "overrun" for f in self.faults):
             raise ConfigError("--fault overrun sets the simulated call cost: lockstep only")
 
     def load_scenario(self) -> Scenario:
-        """Resolve the scenario with the overrides, duration and seed."""
+        """Resolve the scenario with the overrides, duration and seed.
+
+        Raises
+        ------
+        ConfigError
+            Its duration (``--set controller.duration_s``) is above the cap.
+        """
         overrides = dict(self.overrides)
         if self.duration_s is not None:
             overrides["controller.duration_s"] = float(self.duration_s)
-        return load_scenario(self.scenario, overrides, seed=self.seed)
+        scenario = load_scenario(self.scenario, overrides, seed=self.seed)
+        check_duration(
+            float(scenario.table["controller"]["duration_s"]),
+            f"scenario {scenario.name}: controller.duration_s",
+        )
+        return scenario
 
     def estimator_config(self, scenario: Scenario) -> Any:
         """Build the estimators' configuration: the scenario's, or the checked subject file's."""

@@ -18,13 +18,14 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
 from orthosis.errors import ConfigError
-from orthosis.sim.plant import Plant
+from orthosis.sim.plant import Plant, Progress
 from orthosis.sim.scenarios import Scenario
 from orthosis.sim.sensors import SensorStream
 
@@ -43,16 +44,24 @@ class OpenLoopPlant:
     ----------
     scenario : orthosis.sim.scenarios.Scenario
         The scenario (its controller's ``duration_s`` sets the number of cycles).
+    stages : callable, optional
+        ``stages(label, unit) -> progress or None`` (:data:`hil.rig.Stages`): the progress of the
+        precomputation (plant, sensors).
     """
 
     closed_loop = False
 
-    def __init__(self, scenario: Scenario) -> None:
+    def __init__(
+        self, scenario: Scenario, stages: Callable[[str, str], Progress | None] | None = None
+    ) -> None:
         from orthosis.sim.runner import sense, simulate_truth
 
+        def stage(what: str) -> Progress | None:
+            return stages(f"{scenario.name}: {what}", "sample") if stages is not None else None
+
         self.scenario = scenario
-        self.truth = simulate_truth(scenario)
-        self.sensors = sense(scenario, self.truth)
+        self.truth = simulate_truth(scenario, stage("plant"))
+        self.sensors = sense(scenario, self.truth, stage("sensors"))
         self.samples = self.sensors.samples
         self.n_cycles = int(self.samples.shape[0])
         self.dt_s = scenario.dt_s

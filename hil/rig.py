@@ -56,15 +56,19 @@ from orthosis.node import (
     reduce_timer_slack,
     set_realtime_priority,
 )
+from orthosis.sim.plant import PROGRESS_EVERY, Progress
 from orthosis.sim.scenarios import Scenario
 
-__all__ = ["Edit", "Frame", "Record", "Rig", "lockstep", "lockstep_record"]
+__all__ = ["Edit", "Frame", "Record", "Rig", "Stages", "lockstep", "lockstep_record"]
 
 #: A frame as the core takes it: ``(CAN ID, data)``.
 Frame = tuple[int, bytes]
 #: ``edit(n, frames) -> frames``: a test's own change to the frames the plant node sends in cycle
 #: ``n`` (in sending order: DriveFeedback, JointEncoder, Insole).
 Edit = Callable[[int, list[Frame]], list[Frame]]
+#: ``stages(label, unit) -> progress or None``: the progress callback of each stage of a run (the
+#: open-loop plant's precomputation, the cycles), e.g. :meth:`orthosis.cli.progress.Bars.stage`.
+Stages = Callable[[str, str], Progress | None]
 
 #: In a paced run the plant's sensors wait this long after the sample instant for the node's
 #: SYNC (its command frame, sent at the instant); without it they take no sample that cycle, us.
@@ -79,11 +83,11 @@ _OPEN_LOOP: dict[str, OpenLoopPlant] = {}
 _OPEN_LOOP_KEEP = 8
 
 
-def _open_loop_plant(scenario: Scenario) -> OpenLoopPlant:
+def _open_loop_plant(scenario: Scenario, stages: Stages | None = None) -> OpenLoopPlant:
     key = json.dumps([scenario.name, scenario.table], sort_keys=True, default=str)
     plant = _OPEN_LOOP.get(key)
     if plant is None:
-        plant = OpenLoopPlant(scenario)
+        plant = OpenLoopPlant(scenario, stages)
         if len(_OPEN_LOOP) >= _OPEN_LOOP_KEEP:
             _OPEN_LOOP.pop(next(iter(_OPEN_LOOP)))
         _OPEN_LOOP[key] = plant
@@ -158,10 +162,16 @@ class Rig:
         ``config.faults`` act on what arrives at the node after that.
     keep_results : bool
         Keep every cycle's :class:`orthosis.CycleResult` in :attr:`record`.
+    stages : Stages, optional
+        Progress callbacks of the run's stages (none by default).
     """
 
     def __init__(
-        self, config: RigConfig, edit: Edit | None = None, keep_results: bool = False
+        self,
+        config: RigConfig,
+        edit: Edit | None = None,
+        keep_results: bool = False,
+        stages: Stages | None = None,
     ) -> None:
         if config.paced and edit is not None:
             raise ConfigError("rig: a frame edit is lockstep only")
@@ -170,7 +180,7 @@ class Rig:
         self.plant: OpenLoopPlant | ClosedLoopPlant = (
             ClosedLoopPlant(scenario, config.neural_delay_s)
             if config.closed_loop
-            else _open_loop_plant(scenario)
+            else _open_loop_plant(scenario, stages)
         )
         self.n_cycles = int(self.plant.n_cycles)
         self.dt_us = dt_us = round(scenario.dt_s * 1e6)
@@ -216,6 +226,10 @@ class Rig:
         #: Whether the paced run's threads had SCHED_FIFO.
         self.realtime = False
         self._closed = False
+        #: Progress of the cycles: ``progress(done, total)`` every PROGRESS_EVERY cycles.
+        self.progress: Progress | None = (
+            stages(f"{scenario.name}: rig", "cycle") if stages is not None else None
+        )
 
     @property
     def cycles(self) -> int:
@@ -281,8 +295,11 @@ class Rig:
             :attr:`record` (every cycle stepped so far).
         """
         end = self.n_cycles if cycles is None else min(self.n_cycles, self.n + int(cycles))
+        progress = self.progress
         while self.n < end:
             self.step()
+            if progress is not None and (self.n % PROGRESS_EVERY == 0 or self.n == self.n_cycles):
+                progress(self.n, self.n_cycles)
         return self.record
 
     def run_paced(self) -> bool:
@@ -303,6 +320,7 @@ class Rig:
             self.n_cycles,
             self.plant_send_ns,
             self.config.realtime,
+            self.progress,
         )
         self.n = self.n_cycles
         return self.realtime
@@ -413,6 +431,7 @@ def _run_paced(
     n_cycles: int,
     plant_send_ns: NDArray[np.int64],
     realtime: bool,
+    progress: Progress | None = None,
 ) -> bool:
     dt_us = clock.dt_us
     failure: list[BaseException] = []
@@ -454,6 +473,10 @@ def _run_paced(
             plant_node.advance(n, clock.now_us())
             if failure:
                 break
+            # In the plant's slack after its cycle's frames are out, every PROGRESS_EVERY cycles
+            # (tqdm redraws at most every 0.1 s): no deadline of the node is near.
+            if progress is not None and ((n + 1) % PROGRESS_EVERY == 0 or n + 1 == n_cycles):
+                progress(n + 1, n_cycles)
         thread.join(timeout=5.0)
     finally:
         sys.setswitchinterval(old_interval)

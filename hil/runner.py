@@ -25,19 +25,20 @@ from hil.result import HF_CUTOFF_HZ as HF_CUTOFF_HZ
 from hil.result import HF_LIMIT as HF_LIMIT
 from hil.result import RunResult, hf_ratio
 from hil.result import _finite as _finite
-from hil.rig import Rig
+from hil.rig import Rig, Stages
 from orthosis import _core
 from orthosis.sim.scenarios import Scenario
 
 __all__ = ["ESTIMATORS", "RigConfig", "RunResult", "hf_ratio", "node_config", "run"]
 
 
-def _unassisted_peak(scenario: Scenario, plant: Any) -> float:
+def _unassisted_peak(scenario: Scenario, plant: Any, stages: Stages | None = None) -> float:
     if not plant.closed_loop:
         return float(np.max(np.abs(plant.record()["wearer_nm"])))
     from orthosis.sim.runner import simulate_truth
 
-    return simulate_truth(scenario).reference_peak_nm
+    progress = stages(f"{scenario.name}: plant without assist", "sample") if stages else None
+    return simulate_truth(scenario, progress).reference_peak_nm
 
 
 def _overrun_calls(rig: Rig) -> list[list[float]]:
@@ -46,13 +47,17 @@ def _overrun_calls(rig: Rig) -> list[list[float]]:
     return [[int(n), float(cost)] for n, cost in sorted(charged.items())]
 
 
-def run(config: RigConfig) -> RunResult:
+def run(config: RigConfig, progress: Stages | None = None) -> RunResult:
     """Run the rig once.
 
     Parameters
     ----------
     config : RigConfig
         What to run.
+    progress : hil.rig.Stages, optional
+        ``progress(label, unit) -> callback or None`` for each long stage (the precomputed plant,
+        the cycles, the closed loop's run without assist), e.g.
+        :meth:`orthosis.cli.progress.Bars.stage`.
 
     Returns
     -------
@@ -60,7 +65,7 @@ def run(config: RigConfig) -> RunResult:
         Histories, truth, offline estimates, counts; the log and its sidecar are written when
         ``config.log_path`` is set.
     """
-    rig = Rig(config)
+    rig = Rig(config, stages=progress)
     scenario = rig.scenario
     wall0 = time.perf_counter()
     realtime = False
@@ -95,7 +100,7 @@ def run(config: RigConfig) -> RunResult:
         node_frames_sent=node.frames_sent,
         sent_lengths=plant_node.sent_lengths + [len(d) for _, d in node.history.sent],
         sent_frames=plant_node.sent_frames + node.history.sent,
-        unassisted_peak_nm=_unassisted_peak(scenario, plant),
+        unassisted_peak_nm=_unassisted_peak(scenario, plant, progress),
         injected=rig.injected,
         log_path=config.log_path,
         wall_s=wall_s,

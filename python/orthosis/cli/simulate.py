@@ -14,6 +14,11 @@ the scenario with the identified model too: the JSON keeps ``estimators`` as it 
 same keys and ``calibration`` (what was identified); the table and the figures show both. With
 ``--monte-carlo N`` each drawn model is also the prior of a calibration. ``--subject FILE`` runs
 the estimators with a subject file's model instead of the scenario's.
+
+Bounded work (issue 12, item 5): the caps on simulated time and Monte Carlo draws are
+:mod:`orthosis.sim.limits`' (checked before any work, one-line error, exit 2); long runs draw
+their progress with tqdm on stderr (:mod:`orthosis.cli.progress`); the outputs appear in ``--out``
+only when the run has succeeded (:mod:`orthosis.cli.outdir`).
 """
 
 from __future__ import annotations
@@ -22,12 +27,25 @@ import argparse
 import json
 import logging
 import sys
+import textwrap
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any, TextIO
 
 import orthosis.cli.app as app
 from orthosis.cli.app import Command, UsageError
+from orthosis.cli.outdir import staged_output
+from orthosis.cli.progress import Bars, add_progress
+from orthosis.sim.limits import (
+    MAX_DURATION_S,
+    MAX_MONTE_CARLO,
+    check_draws,
+    check_duration,
+    duration_cap_help,
+    monte_carlo_cap_help,
+)
+
+__all__ = ["COMMAND", "MAX_DURATION_S", "MAX_MONTE_CARLO", "configure", "run"]
 
 log = logging.getLogger("orthosis.cli")
 
@@ -65,7 +83,8 @@ def configure(p: argparse.ArgumentParser) -> None:
     app.add_overrides(
         p,
         "override a scenario value, e.g. svf.cutoff_hz=20 or "
-        "sensors.insole_rate_hz=100 (repeatable; the value is TOML)",
+        "sensors.insole_rate_hz=100 (repeatable; the value is TOML); controller.duration_s: "
+        f"{duration_cap_help()}",
     )
     p.add_argument(
         "--seed",
@@ -85,7 +104,7 @@ def configure(p: argparse.ArgumentParser) -> None:
         default=None,
         metavar="N",
         help="robustness study: N estimator models with Table 1's masses, inertias and "
-        "lengths off by up to +-20 %% (uniform), against one plant",
+        f"lengths off by up to +-20 %% (uniform), against one plant; {monte_carlo_cap_help()}",
     )
     p.add_argument(
         "--calibrate",
@@ -117,6 +136,7 @@ def configure(p: argparse.ArgumentParser) -> None:
         action="store_true",
         help="print each resolved scenario as TOML (a starting point for your own file) and exit",
     )
+    add_progress(p)
 
 
 def _table(doc: dict[str, Any], stream: TextIO) -> None:
@@ -173,61 +193,9 @@ def _monte_carlo_table(doc: dict[str, Any], stream: TextIO) -> None:
             stream.write(line + "\n")
 
 
-#: The longest simulated run (s of simulated time): 1 kHz for 10 minutes is 600,000 samples and
-#: about 2 GB of plant, sensor and estimate arrays; beyond it a run cannot fit a 2-core, few-GB
-#: machine's patience or memory.
-MAX_DURATION_S = 600.0
-#: The largest Monte Carlo study (draws): about 0.1 s each for the paper's 3 s scenarios.
-MAX_MONTE_CARLO = 10_000
-
-
-class _Progress:
-    """Progress of a long run on stderr with tqdm (redrawn in place on a terminal)."""
-
-    def __init__(self, label: str, stream: TextIO, enabled: bool) -> None:
-        self.label = label
-        self.stream = stream
-        self.enabled = enabled
-        self.bar: Any = None
-
-    def __call__(self, done: int, total: int) -> None:
-        if not self.enabled:
-            return
-        if self.bar is None:
-            from tqdm import tqdm  # type: ignore[import-untyped]
-
-            self.bar = tqdm(total=total, desc=self.label, file=self.stream, unit="draw")
-        self.bar.update(done - self.bar.n)
-        if done == total:
-            self.close()
-
-    def close(self) -> None:
-        """End the bar's line (also when the run stops early, e.g. on Ctrl-C)."""
-        if self.bar is not None:
-            self.bar.close()
-            self.bar = None
-
-
-def _check_out_dir(out: Path) -> None:
-    """Fail before any work if OUT cannot become a directory we can write (nothing is created)."""
-    import os
-
-    if out.exists() and not out.is_dir():
-        raise UsageError(f"--out {out} exists and is not a directory")
-    parent = out
-    while not parent.exists():
-        parent = parent.parent
-    if not os.access(parent, os.W_OK | os.X_OK):
-        raise UsageError(f"--out {out}: {parent} is not writable")
-
-
 def _check_duration(scenario: Any) -> None:
     duration = float(scenario.table["controller"]["duration_s"])
-    if not duration <= MAX_DURATION_S:
-        raise UsageError(
-            f"scenario {scenario.name}: controller.duration_s = {duration:g} s is above the cap "
-            f"of {MAX_DURATION_S:g} s of simulated time"
-        )
+    check_duration(duration, f"scenario {scenario.name}: controller.duration_s")
 
 
 def _parse_overrides(args: argparse.Namespace) -> dict[str, Any]:
@@ -261,21 +229,29 @@ def run(args: argparse.Namespace) -> int:
             sys.stdout.write(scenarios[0].to_toml() + "\n")
             return 0
         # One TOML file holds one scenario: several go into OUT/NAME.toml, each loadable.
-        _check_out_dir(args.out)
-        args.out.mkdir(parents=True, exist_ok=True)
+        with staged_output(args.out) as staging:
+            for sc in scenarios:
+                path = staging / f"{sc.name}.toml"
+                path.write_text(f"# scenario {sc.name} (from {sc.source})\n{sc.to_toml()}\n")
         for sc in scenarios:
-            path = args.out / f"{sc.name}.toml"
-            path.write_text(f"# scenario {sc.name} (from {sc.source})\n{sc.to_toml()}\n")
-            sys.stdout.write(f"wrote {path}\n")
+            sys.stdout.write(f"wrote {args.out / f'{sc.name}.toml'}\n")
         return 0
-    _check_out_dir(args.out)
+    with Bars(args.progress) as bars, staged_output(args.out) as staging:
+        doc, figures = _simulate(args, scenarios, staging, bars)
+    _report(args, doc, figures)
+    if args.check_claims and not all(c["holds"] for c in doc["claims"]):
+        return 1
+    return 0
 
+
+def _simulate(
+    args: argparse.Namespace, scenarios: Sequence[Any], out: Path, bars: Bars
+) -> tuple[dict[str, Any], list[Path]]:
+    """Run the scenarios and write their outputs into `out` (the staging directory)."""
     from orthosis.recording import sensor_columns, write_csv
     from orthosis.sim.plant import PlantRecord
     from orthosis.sim.runner import plant_key, run_scenario, simulate_truth
 
-    out: Path = args.out
-    out.mkdir(parents=True, exist_ok=True)
     doc: dict[str, Any] = {"scenarios": {}}
     figures: list[Path] = []
     plants: dict[str, PlantRecord] = {}  # the four paper scenarios share one plant run
@@ -284,7 +260,7 @@ def run(args: argparse.Namespace) -> int:
         log.info("simulating %s", sc.name)
         key = plant_key(sc)
         if key not in plants:
-            plants[key] = simulate_truth(sc)
+            plants[key] = simulate_truth(sc, bars.stage(f"{sc.name}: plant"))
         config = None
         if args.subject is not None:
             from orthosis.calibration import subject_config
@@ -292,7 +268,7 @@ def run(args: argparse.Namespace) -> int:
             config = subject_config(
                 args.subject, sc.estimator_config(), has_shear=bool(sc.table["sensors"]["shear"])
             )
-        result = run_scenario(sc, plants[key], config)
+        result = run_scenario(sc, plants[key], config, bars.stage(f"{sc.name}: sensors"))
         entry = result.to_json()
         calibrated = None
         if args.calibrate is not None:
@@ -320,23 +296,22 @@ def run(args: argparse.Namespace) -> int:
             write_csv(out / f"{sc.name}-sensors.csv", cols)
     from orthosis.sim.claims import evaluate_claims
 
-    claims = evaluate_claims(doc["scenarios"])
-    doc["claims"] = claims
-    metrics_path = out / "metrics.json"
-    text = json.dumps(doc, indent=2, sort_keys=False)
-    metrics_path.write_text(text + "\n")
+    doc["claims"] = evaluate_claims(doc["scenarios"])
+    (out / "metrics.json").write_text(json.dumps(doc, indent=2, sort_keys=False) + "\n")
+    return doc, figures
+
+
+def _report(args: argparse.Namespace, doc: dict[str, Any], figures: list[Path]) -> None:
+    """Print what a finished run wrote into ``--out`` (the JSON, or the tables)."""
     if args.json:
-        sys.stdout.write(text + "\n")
-    else:
-        _table(doc, sys.stdout)
-        _claims_table(claims, sys.stdout)
-        sys.stdout.write(f"\nwrote {metrics_path}")
-        if figures:
-            sys.stdout.write(f" and {len(figures)} figures in {out}/")
-        sys.stdout.write("\n")
-    if args.check_claims and not all(c["holds"] for c in claims):
-        return 1
-    return 0
+        sys.stdout.write(json.dumps(doc, indent=2, sort_keys=False) + "\n")
+        return
+    _table(doc, sys.stdout)
+    _claims_table(doc["claims"], sys.stdout)
+    sys.stdout.write(f"\nwrote {args.out / 'metrics.json'}")
+    if figures:
+        sys.stdout.write(f" and {len(figures)} figures in {args.out}/")
+    sys.stdout.write("\n")
 
 
 def _calibrated(
@@ -371,12 +346,7 @@ def _run_monte_carlo(args: argparse.Namespace, overrides: dict[str, Any]) -> int
     from orthosis.sim.montecarlo import run_monte_carlo
     from orthosis.sim.scenarios import load_scenario
 
-    if args.monte_carlo < 1:
-        raise UsageError("--monte-carlo N needs N >= 1")
-    if args.monte_carlo > MAX_MONTE_CARLO:
-        raise UsageError(
-            f"--monte-carlo N is capped at {MAX_MONTE_CARLO} draws, got {args.monte_carlo}"
-        )
+    check_draws(args.monte_carlo)
     if args.scenario == "all":
         raise UsageError("--monte-carlo runs one scenario: give --scenario NAME")
     scenario = load_scenario(args.scenario or "mismatch", overrides, seed=args.seed)
@@ -386,32 +356,31 @@ def _run_monte_carlo(args: argparse.Namespace, overrides: dict[str, Any]) -> int
         sys.stdout.write(f"# scenario {scenario.name} (from {scenario.source})\n")
         sys.stdout.write(scenario.to_toml() + "\n")
         return 0
-    _check_out_dir(args.out)
     seed = scenario.seed if args.seed is None else args.seed
-    progress = _Progress("Monte Carlo", sys.stderr, True)
-    try:
+    with Bars(args.progress) as bars, staged_output(args.out) as staging:
         result = run_monte_carlo(
-            scenario, args.monte_carlo, seed, progress=progress, calibration=args.calibrate
+            scenario,
+            args.monte_carlo,
+            seed,
+            progress=bars.stage("Monte Carlo", unit="draw"),
+            calibration=args.calibrate,
         )
-    finally:
-        progress.close()
-    out: Path = args.out
-    out.mkdir(parents=True, exist_ok=True)
-    doc = {"monte_carlo": result.to_json()}
-    text = json.dumps(doc, indent=2)
-    path = out / "monte-carlo.json"
-    path.write_text(text + "\n")
-    figures: list[Path] = []
-    if not args.no_figures:
-        from orthosis.plots import save_monte_carlo_figure
+        doc = {"monte_carlo": result.to_json()}
+        text = json.dumps(doc, indent=2)
+        (staging / "monte-carlo.json").write_text(text + "\n")
+        figures: list[Path] = []
+        if not args.no_figures:
+            from orthosis.plots import save_monte_carlo_figure
 
-        figures = save_monte_carlo_figure(result, out)
+            figures = save_monte_carlo_figure(result, staging)
     if args.json:
         sys.stdout.write(text + "\n")
     else:
         _monte_carlo_table(doc, sys.stdout)
         sys.stdout.write(
-            f"\nwrote {path}" + (f" and {figures[0].stem}.png/.svg" if figures else "") + "\n"
+            f"\nwrote {args.out / 'monte-carlo.json'}"
+            + (f" and {figures[0].stem}.png/.svg" if figures else "")
+            + "\n"
         )
     return 0
 
@@ -423,4 +392,11 @@ COMMAND = Command(
     "and OBS, print the metrics, write figures and OUT/metrics.json.",
     configure=configure,
     run=run,
+    epilog=textwrap.fill(
+        f"Caps: controller.duration_s {duration_cap_help()}; --monte-carlo N "
+        f"{monte_carlo_cap_help()}. Above a cap the run stops before any work (exit status 2). "
+        "OUT receives its files only when the run succeeds: an interrupted or failed run leaves "
+        "OUT as it was.",
+        width=79,
+    ),
 )
