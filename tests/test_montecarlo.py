@@ -67,6 +67,7 @@ def test_cli_monte_carlo_200_draws_json_progress_and_figure(
 ) -> None:
     t0 = time.perf_counter()
     argv = ["simulate", "--monte-carlo", "200", "--seed", "2", "--out", str(tmp_path), "--json"]
+    argv.append("--progress")  # stderr is not a terminal here: the bar only when asked
     assert main(argv) == 0
     elapsed = time.perf_counter() - t0
     captured = capsys.readouterr()

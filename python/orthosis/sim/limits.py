@@ -11,6 +11,8 @@ A run above a cap is refused before any work, with a one-line :class:`~orthosis.
 
 from __future__ import annotations
 
+import textwrap
+
 from orthosis.errors import ConfigError
 
 __all__ = [
@@ -24,12 +26,12 @@ __all__ = [
 ]
 
 #: The longest simulated run, s of simulated time (``controller.duration_s``, ``hil run
-#: --duration``). At 1 kHz, 600 s is 600,001 samples: ``orthosis simulate`` takes about 20 s and
-#: 250 MB for it, the lockstep rig (whose node keeps a per-cycle history) about 1 min and 2-3 GB,
-#: a paced rig 10 min of wall time. Measured on 2 cores (docs/design.md, "Bounded work").
+#: --duration``). At the cap (1 kHz) ``orthosis simulate`` takes about 18 s and 313 MB, the
+#: lockstep rig (whose node keeps a per-cycle history) about a minute and 2-3 GB, a paced rig the
+#: cap in wall time; measured on 2 cores (docs/design.md, "Bounded work").
 MAX_DURATION_S = 600.0
 #: The largest Monte Carlo study, draws (``--monte-carlo N``): about 15 ms each for the paper's
-#: 3 s scenarios (without ``--calibrate``), so the cap is a few minutes.
+#: 3 s scenarios without ``--calibrate``, so a study at the cap takes a few minutes.
 MAX_MONTE_CARLO = 10_000
 
 
@@ -86,9 +88,9 @@ def caps_markdown() -> str:
     Returns
     -------
     str
-        One paragraph of Markdown, no trailing newline.
+        One paragraph of Markdown wrapped at 99 columns, no trailing newline.
     """
-    return (
+    text = (
         f"**Caps.** A run simulates at most {MAX_DURATION_S:g} s "
         f"(`controller.duration_s`, `python -m hil run --duration`) and a Monte Carlo study has "
         f"at most {MAX_MONTE_CARLO} draws (`--monte-carlo N`); above a cap the command stops "
@@ -97,3 +99,4 @@ def caps_markdown() -> str:
         "progress with tqdm on stderr when stderr is a terminal (`--progress` forces it, "
         "`--no-progress` turns it off)."
     )
+    return textwrap.fill(text, width=99, break_on_hyphens=False, break_long_words=False)
