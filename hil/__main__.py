@@ -324,10 +324,14 @@ def _run_sweep(args: argparse.Namespace) -> int:
     if args.paced or args.log is not None:
         raise OrthosisError("--assist-sweep runs closed-loop lockstep runs: no --paced or --log")
     rows: list[dict[str, Any]] = []
-    for ratio in SWEEP_RATIOS:
-        cfg = _config(args, closed_loop=True, assist_ratio=ratio, paced=False, log_path=None)
+    configs = [
+        _config(args, closed_loop=True, assist_ratio=ratio, paced=False, log_path=None)
+        for ratio in SWEEP_RATIOS
+    ]  # every run's configuration checked before the first one starts
+    for ratio, cfg in zip(SWEEP_RATIOS, configs, strict=True):
         try:
-            res = run(cfg)
+            with Bars(args.progress) as bars:
+                res = run(cfg, progress=bars.stage)
         except OrthosisError as exc:
             # The simulated leg itself diverged (the wearer's loop with a long neural delay).
             rows.append({"ratio": ratio, "source": args.source, "diverged": str(exc)})

@@ -34,8 +34,6 @@ from typing import Any, TextIO
 
 import orthosis.cli.app as app
 from orthosis.cli.app import Command, UsageError
-from orthosis.cli.outdir import staged_output
-from orthosis.cli.progress import Bars, add_progress
 from orthosis.sim.limits import (
     MAX_DURATION_S,
     MAX_MONTE_CARLO,
@@ -136,6 +134,8 @@ def configure(p: argparse.ArgumentParser) -> None:
         action="store_true",
         help="print each resolved scenario as TOML (a starting point for your own file) and exit",
     )
+    from orthosis.cli.progress import add_progress  # plumbing beside app (no import cycle)
+
     add_progress(p)
 
 
@@ -209,6 +209,8 @@ def _parse_overrides(args: argparse.Namespace) -> dict[str, Any]:
 
 def run(args: argparse.Namespace) -> int:
     """Run ``orthosis simulate`` (:attr:`Command.run`); returns the exit status."""
+    from orthosis.cli.outdir import staged_output
+    from orthosis.cli.progress import Bars
     from orthosis.sim.scenarios import SCENARIO_NAMES, load_scenario
 
     overrides = _parse_overrides(args)
@@ -245,9 +247,12 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _simulate(
-    args: argparse.Namespace, scenarios: Sequence[Any], out: Path, bars: Bars
+    args: argparse.Namespace, scenarios: Sequence[Any], out: Path, bars: Any
 ) -> tuple[dict[str, Any], list[Path]]:
-    """Run the scenarios and write their outputs into `out` (the staging directory)."""
+    """Run the scenarios and write their outputs into `out` (the staging directory).
+
+    `bars` is the run's :class:`orthosis.cli.progress.Bars`.
+    """
     from orthosis.recording import sensor_columns, write_csv
     from orthosis.sim.plant import PlantRecord
     from orthosis.sim.runner import plant_key, run_scenario, simulate_truth
@@ -343,6 +348,8 @@ def _calibrated(
 
 
 def _run_monte_carlo(args: argparse.Namespace, overrides: dict[str, Any]) -> int:
+    from orthosis.cli.outdir import staged_output
+    from orthosis.cli.progress import Bars
     from orthosis.sim.montecarlo import run_monte_carlo
     from orthosis.sim.scenarios import load_scenario
 
