@@ -244,6 +244,29 @@ def test_can_log_of_a_rig_run_equals_the_nodes_estimates(tmp_path: Path) -> None
         assert diff <= 1e-9, (key, diff)
 
 
+def test_can_log_window_without_frames_and_bad_figure_leave_nothing(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """A CAN log's window holding no sample, or a figure that cannot be written: no output.
+
+    The window is an error naming the log's span; the figure's format is refused before any work.
+    """
+    from hil.runner import RigConfig, run
+
+    log = tmp_path / "x.asc"
+    run(RigConfig(scenario="noise", log_path=log))
+    out = tmp_path / "est.csv"
+    assert main(["estimate", str(log), "--start", "50", "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    span = "no samples in the window --start 50 s (the log's samples span 0 to 3 s)"
+    assert err.count("\n") == 1 and span in err, err
+    assert not out.exists()
+    assert main(["estimate", str(log), "--figure", str(tmp_path / "f.xyz"), "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "f.xyz" in err, err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["x.asc", "x.asc.json"]  # the rig's
+
+
 def test_can_log_of_another_protocol_version_is_refused(tmp_path: Path) -> None:
     import can
 
@@ -402,3 +425,29 @@ def test_readme_python_example_runs_as_printed(capsys: pytest.CaptureFixture[str
     assert code is not None
     exec(compile(code.group(1), "README.md", "exec"), {})
     assert abs(float(capsys.readouterr().out)) < 1.0
+
+
+def test_a_window_without_a_time_column_counts_the_rows_read(tmp_path: Path, motion: dict) -> None:
+    """Without time_s a row's time is its index in the file: a window past the first block.
+
+    The file is the 1 kHz motion repeated to 400,000 rows (several blocks of 131,072); the window
+    [150 s, 160 s] of the file without a time column (rate given) must give the estimates of the
+    same window of the file with one, at the same times.
+    """
+    reps = -(-400_000 // motion["samples"].shape[0])
+    samples = np.tile(motion["samples"], (reps, 1))[:400_000]
+    cols = {n: samples[:, j] for j, n in enumerate(orthosis.recording.SAMPLE_COLUMNS)}
+    timed, untimed = tmp_path / "timed.csv", tmp_path / "untimed.csv"
+    for path, c in ((timed, {"time_s": np.arange(400_000) * 1e-3, **cols}), (untimed, cols)):
+        write_csv(path, c)
+    window = ["--start", "150", "--end", "160", "--sample-rate-hz", "1000"]
+    out_t, out_u = tmp_path / "t.csv", tmp_path / "u.csv"
+    assert main(["estimate", str(timed), "--out", str(out_t), *window]) == 0
+    assert main(["estimate", str(untimed), "--out", str(out_u), *window]) == 0
+    a = np.genfromtxt(out_t, delimiter=",", names=True)
+    b = np.genfromtxt(out_u, delimiter=",", names=True)
+    assert a.size == b.size == 10_001
+    assert b["time_s"][0] == pytest.approx(150.0, abs=1e-9)
+    assert b["time_s"][-1] == pytest.approx(160.0, abs=1e-9)
+    for name in a.dtype.names:
+        np.testing.assert_array_equal(a[name], b[name], err_msg=name)
