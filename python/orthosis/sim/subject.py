@@ -43,7 +43,6 @@ from __future__ import annotations
 
 import math
 import tomllib
-from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -246,7 +245,7 @@ def load_subject(path: Path) -> SubjectSpec:
     for section, values in table.items():
         if section not in _SECTIONS:
             raise ConfigError(f"{path}: unknown table [{section}] (known: {', '.join(_SECTIONS)})")
-        if not isinstance(values, Mapping):
+        if not isinstance(values, dict):
             raise ConfigError(f"{path}: {section} must be a table")
         for key in values:
             if key not in _SECTIONS[section]:
