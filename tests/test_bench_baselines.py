@@ -63,10 +63,12 @@ def _run(filt: NumpyEkf | FilterpyEkf, samples: np.ndarray, u: np.ndarray) -> tu
 @pytest.mark.parametrize("kind", [NumpyEkf, FilterpyEkf], ids=["numpy", "filterpy"])
 def test_baseline_reproduces_core_estimates(kind: type[NumpyEkf] | type[FilterpyEkf]) -> None:
     cfg, samples, out, p0_core = _scenario()
-    # every reading valid: the baselines implement the all-valid path only (ID is flagged
-    # valid only after the SVF's settling window, the observer from the first sample)
+    # every reading valid: the baselines implement the all-valid path only (ID and, the start
+    # being at rest, the observer are flagged valid only after the SVF's settling window; the
+    # flags are the core's, the estimates compared below are every sample's)
     settle = orthosis.Estimator(cfg).id_settle_samples
-    assert out["valid"][settle:].all() and out["valid"][:, 1:].all() and out["obs_updated"].all()
+    assert out["valid"][settle - 1 :, ::2].all() and not out["valid"][: settle - 1, ::2].any()
+    assert out["valid"][:, 1].all() and out["obs_updated"].all()
     model = LegModel.from_body(cfg.body.to_dict(), cfg.seat_clearance)
     filt = kind(model, cfg.dt, tuple(cfg.process_noise), tuple(cfg.measurement_noise))
     scale = np.sqrt(np.outer(np.diag(p0_core), np.diag(p0_core)))

@@ -74,7 +74,10 @@ def test_constant_disturbance_recovered_when_seated(
     np.testing.assert_allclose(out["grf"], truth + DISTURBANCE_NM, rtol=0, atol=1e-9)
     # u^ = u~ - z^ (29), as the same floating-point subtraction.
     np.testing.assert_array_equal(out["obs"], out["grf"] - out["disturbance"])
-    assert np.all(out["valid"][:, 2]) and np.all(out["obs_updated"])
+    # At rest from the start: the observer is valid with ID, from the end of its settling window.
+    settle = orthosis.Estimator(orthosis.EstimatorConfig(body=ref_body, foot=foot)).id_settle_samples
+    assert not out["valid"][: settle - 1, 2].any() and np.all(out["valid"][settle - 1 :, 2])
+    assert np.all(out["obs_updated"])
     # At rest with a matched model, z^ = d is the filter's exact fixed point (the predicted angles
     # then equal the measured ones): after 2 s only rounding of the EKF's f64 states is left.
     # 1e-6 N m is far below anything that matters and far above rounding.
@@ -216,9 +219,10 @@ def test_invalid_angles_predict_only(
         run = 0 if angle_bad[k] else run + 1
         expected[k] = run >= settle
     np.testing.assert_array_equal(out["valid"][:, 0], expected)
-    # The observer stays valid through at most 5 predict-only samples; after a longer run it is
-    # invalid for as many valid samples as the run was long (10 after the 10 lost ankle
-    # samples, 50 after the 50 mid-rise).
+    # The observer starts at rest (valid with ID, from the end of its settling window); it stays
+    # valid through at most 5 predict-only samples; after a longer run it is invalid for as many
+    # valid samples as the run was long (10 after the 10 lost ankle samples, 50 after the 50
+    # mid-rise).
     expected_obs = np.ones(n, dtype=bool)
     gap = recover = 0
     for k in range(n):
@@ -230,7 +234,7 @@ def test_invalid_angles_predict_only(
             elif recover:
                 recover -= 1
             gap = 0
-        expected_obs[k] = gap <= 5 and recover == 0
+        expected_obs[k] = gap <= 5 and recover == 0 and k >= settle - 1
     np.testing.assert_array_equal(out["valid"][:, 2], expected_obs)
     assert not out["valid"][305:320, 2].any() and out["valid"][320, 2]
     assert not out["valid"][905:1000, 2].any() and out["valid"][1000, 2]

@@ -344,11 +344,13 @@ pub struct Estimator {
     id_settle: u32,
     /// Consecutive predict-only samples of the observer (saturating).
     predict_run: u32,
-    /// Valid samples the observer still needs after a long predict-only run or a start.
+    /// Valid samples the observer still needs after a long predict-only run.
     obs_recover: u32,
     /// Samples the observer's estimate is invalid after a start not at rest
     /// ([`OBS_START_SETTLE_S`]).
     obs_start_settle: u32,
+    /// Valid samples the observer still needs after the start (0 once it proved at rest).
+    obs_start_left: u32,
     /// While the start's rest window runs: its samples so far and the angles' range.
     rest_watch: Option<RestWatch>,
 }
@@ -393,8 +395,9 @@ pub const OBS_RECOVER_MAX_SAMPLES: u32 = 100;
 pub const OBS_START_SETTLE_S: f64 = 0.5;
 
 /// A start is at rest when both angles (`phi1`, `phi2`) stay within this spread (rad) over the
-/// ID's settling window after it ([`Estimator::id_settle_samples`], both angles valid
-/// throughout); the observer's estimate is then valid from the window's last sample on, as ID's.
+/// ID's settling window after it ([`Estimator::id_settle_samples`] samples with both angles
+/// valid; a lost one is not counted); the observer's estimate is then valid from the window's
+/// last sample on.
 /// Measured on every 10th start point of `noise`, `initial-angles` and `cop-step` whose first 64
 /// samples stay within 2 mrad (the `noise` scenario's encoder noise spreads 1.4 mrad at rest):
 /// from the 64th sample on the OBS knee torque is within 4.2 N m of the truth (worst: standing,
@@ -440,6 +443,7 @@ impl Estimator {
             predict_run: 0,
             obs_recover: 0,
             obs_start_settle: obs_start_settle_samples(cfg.dt),
+            obs_start_left: 0,
             rest_watch: None,
         })
     }
@@ -516,6 +520,7 @@ impl Estimator {
         self.angles_run = 0;
         self.predict_run = 0;
         self.obs_recover = 0;
+        self.obs_start_left = 0;
         self.rest_watch = None;
     }
 
@@ -645,8 +650,8 @@ impl Estimator {
         // long one once it has recovered.
         if !self.started {
             // The EKF starts at rest on this sample: valid once the start proves to be at rest,
-            // or once it has converged (the start's window is not shortened by what follows).
-            self.obs_recover = self.obs_start_settle.saturating_add(1);
+            // or once it has converged.
+            self.obs_start_left = self.obs_start_settle.saturating_add(1);
             self.rest_watch = Some(RestWatch {
                 samples: 0,
                 min: q_meas,
@@ -656,36 +661,38 @@ impl Estimator {
         if both {
             self.angles_run = self.angles_run.saturating_add(1);
             if self.predict_run > OBS_MAX_PREDICT_SAMPLES {
-                self.obs_recover = self
-                    .obs_recover
-                    .max(self.predict_run.min(OBS_RECOVER_MAX_SAMPLES));
+                self.obs_recover = self.predict_run.min(OBS_RECOVER_MAX_SAMPLES);
             } else if self.obs_recover > 0 {
                 self.obs_recover -= 1;
             }
+            self.obs_start_left = self.obs_start_left.saturating_sub(1);
             self.predict_run = 0;
         } else {
             self.angles_run = 0;
             self.predict_run = self.predict_run.saturating_add(1);
         }
         if let Some(mut w) = self.rest_watch {
-            self.rest_watch = None;
+            // The window counts samples with both angles (a lost one is not evidence of motion:
+            // the EKF predicts through it, and a long loss has its own recovery above).
             if both {
                 w.samples = w.samples.saturating_add(1);
                 w.min = w.min.inf(&q_meas);
                 w.max = w.max.sup(&q_meas);
                 let spread = (w.max - w.min).max();
                 if spread > OBS_REST_SPREAD_RAD {
-                    // moving: the start's full window stands
+                    self.rest_watch = None; // moving: the start's full window stands
                 } else if w.samples >= self.id_settle {
-                    self.obs_recover = 0; // at rest throughout: the EKF started right
+                    self.rest_watch = None;
+                    self.obs_start_left = 0; // at rest throughout: the EKF started right
                 } else {
                     self.rest_watch = Some(w);
                 }
             }
-            // a lost angle in the window: not known to be at rest, the full window stands
         }
         let id_settled = self.angles_run >= self.id_settle;
-        let obs_settled = self.predict_run <= OBS_MAX_PREDICT_SAMPLES && self.obs_recover == 0;
+        let obs_settled = self.predict_run <= OBS_MAX_PREDICT_SAMPLES
+            && self.obs_recover == 0
+            && self.obs_start_left == 0;
 
         // ID (20) on the filtered angles.
         let trig = Trig::new(&Vector2::new(y1.x, y2.x));

@@ -296,15 +296,24 @@ fn obs_is_valid_after_a_start_at_rest_with_id_and_after_its_window_otherwise() {
         let d = if k % 2 == 0 { 0.75e-3 } else { -0.75e-3 };
         (seated.0 + d, seated.1 + d) // phi1 spreads 1.5 mrad, phi2 = phi1 - flexion none
     };
-    assert_eq!(first_valid(&obs_valid_flags(wobble, |_| true)), Some(settle - 1));
+    assert_eq!(
+        first_valid(&obs_valid_flags(wobble, |_| true)),
+        Some(settle - 1)
+    );
     // Moving at 0.1 rad/s (6.4 mrad over the window): the whole window, then valid throughout.
     let moving = |k: u64| (seated.0 - 1e-4 * k as f64, seated.1 - 1e-4 * k as f64);
     let flags = obs_valid_flags(moving, |_| true);
     assert_eq!(first_valid(&flags), Some(window));
     assert!(flags[window..].iter().all(|&v| v));
-    // At rest but an angle lost inside the rest window: not known to be at rest (the window
-    // counts valid samples: one more).
-    assert_eq!(first_valid(&obs_valid_flags(|_| seated, |k| k != 10)), Some(window + 1));
+    // At rest with an angle lost inside the rest window: the window counts the samples with
+    // both angles (one more sample).
+    assert_eq!(
+        first_valid(&obs_valid_flags(|_| seated, |k| k != 10)),
+        Some(settle)
+    );
+    // Moving with a lost angle: the start window counts valid samples too.
+    let flags = obs_valid_flags(moving, |k| k != 10);
+    assert_eq!(first_valid(&flags), Some(window + 1));
     // A lost run after the rest window (20 samples) costs its own recovery (as long as the run),
     // not a new start window.
     let flags = obs_valid_flags(|_| seated, |k| !(100..120).contains(&k));
