@@ -154,7 +154,8 @@ def test_estimate_round_trip_is_bit_identical(tmp_path: Path) -> None:
         assert np.array_equal(rows[f"{prefix}_knee_nm"], direct.estimates[key][:, 1])
     assert np.array_equal(np.round(rows["time_s"] * 1e6), direct.estimates["time_us"])
     settle = orthosis.Estimator().id_settle_samples  # the start is at rest: OBS valid with ID
-    assert np.all(rows["obs_valid"][settle - 1 :] == 1) and not rows["obs_valid"][: settle - 1].any()
+    assert np.all(rows["obs_valid"][settle - 1 :] == 1)
+    assert not rows["obs_valid"][: settle - 1].any()
 
 
 def test_estimate_with_anthropometry_degrees_no_shear_and_sample_rate(tmp_path: Path) -> None:

@@ -75,7 +75,8 @@ def test_constant_disturbance_recovered_when_seated(
     # u^ = u~ - z^ (29), as the same floating-point subtraction.
     np.testing.assert_array_equal(out["obs"], out["grf"] - out["disturbance"])
     # At rest from the start: the observer is valid with ID, from the end of its settling window.
-    settle = orthosis.Estimator(orthosis.EstimatorConfig(body=ref_body, foot=foot)).id_settle_samples
+    config = orthosis.EstimatorConfig(body=ref_body, foot=foot)
+    settle = orthosis.Estimator(config).id_settle_samples
     assert not out["valid"][: settle - 1, 2].any() and np.all(out["valid"][settle - 1 :, 2])
     assert np.all(out["obs_updated"])
     # At rest with a matched model, z^ = d is the filter's exact fixed point (the predicted angles

@@ -293,7 +293,11 @@ fn obs_is_valid_after_a_start_at_rest_with_id_and_after_its_window_otherwise() {
     let seated = (v.phi1_0, v.phi1_0 - v.phi2_0);
     // At rest (within the 2 mrad spread, here 1.5 mrad of noise-like wobble): valid with ID.
     let wobble = |k: u64| {
-        let d = if k % 2 == 0 { 0.75e-3 } else { -0.75e-3 };
+        let d = if k.is_multiple_of(2) {
+            0.75e-3
+        } else {
+            -0.75e-3
+        };
         (seated.0 + d, seated.1 + d) // phi1 spreads 1.5 mrad, phi2 = phi1 - flexion none
     };
     assert_eq!(
