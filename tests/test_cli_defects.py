@@ -128,11 +128,16 @@ def test_hil_faults_that_would_inject_nothing_or_are_negative(
     assert message in _err(capsys)
 
 
-def test_ctrl_c_in_a_real_process_is_one_line() -> None:
-    """SIGINT during a long Monte Carlo study: status 130, one line, no traceback."""
-    import signal
-    import time
+def test_ctrl_c_in_a_real_process_is_one_line(tmp_path: Path) -> None:
+    """SIGINT during a long Monte Carlo study: status 130, one line, no traceback, no --out.
 
+    The child restores the default SIGINT handling (a background shell starts it ignored) and is
+    interrupted once its progress bar has drawn, so the signal lands in the study, not in the
+    imports, however slow the machine.
+    """
+    import signal
+
+    out = tmp_path / "sigint-probe"
     proc = subprocess.Popen(
         [
             sys.executable,
@@ -142,18 +147,23 @@ def test_ctrl_c_in_a_real_process_is_one_line() -> None:
             "--monte-carlo",
             "5000",
             "--no-figures",
+            "--progress",
             "--out",
-            "/tmp/orthosis-sigint-probe",
+            str(out),
         ],
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
     )
-    time.sleep(4.0)
+    assert proc.stderr is not None
+    first = proc.stderr.read(1)  # the bar's first character: the study runs
     proc.send_signal(signal.SIGINT)
-    _, err = proc.communicate(timeout=60)
+    _, err = proc.communicate(timeout=120)
+    err = first + err
     assert proc.returncode == 130, err
     # After the progress bar's last redraw: the one line of the interruption.
     assert err.rstrip().endswith("orthosis simulate: interrupted")
     assert err.count("interrupted") == 1
+    assert not out.exists()
     assert "Traceback" not in err
