@@ -67,7 +67,7 @@ fn run() -> Result<(), i32> {
 
     // The bundle at rest in the seated pose: the SVF starts at rest on the first sample, so ID
     // reads the (zero) seated torque; every estimate stays finite and valid (ID once the SVF has
-    // settled from its start: `id_settle_samples`).
+    // settled from its start, `id_settle_samples`, and OBS with it: the start is at rest).
     let mut estimator = Estimator::new(EstimatorConfig::default()).map_err(|_| 3)?;
     let knee_flexion = v.phi1_0 - v.phi2_0;
     let settle = u64::from(estimator.id_settle_samples());
@@ -91,7 +91,11 @@ fn run() -> Result<(), i32> {
                 .chain(e.obs.iter())
                 .all(|x| x.is_finite());
         let id_valid_expected = n + 1 >= settle;
-        if !(finite && e.id_valid == id_valid_expected && e.grf_valid && e.obs_valid) {
+        if !(finite
+            && e.id_valid == id_valid_expected
+            && e.grf_valid
+            && e.obs_valid == id_valid_expected)
+        {
             return Err(4);
         }
         if !(e.id.x.abs() < 1e-6 && e.id.y.abs() < 1e-6) {
