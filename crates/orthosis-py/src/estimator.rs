@@ -578,21 +578,7 @@ impl PyEstimator {
                 "run(): the last row's time would be beyond 2**63-1 us (t0_us {origin}, {n} rows)"
             )));
         }
-        let row_at = |i: usize| -> ([f64; 6], [bool; 3]) {
-            let row = [
-                x[[i, 0]],
-                x[[i, 1]],
-                x[[i, 2]],
-                x[[i, 3]],
-                x[[i, 4]],
-                x[[i, 5]],
-            ];
-            let ok = match &v {
-                Some(v) => [v[[i, 0]], v[[i, 1]], v[[i, 2]]],
-                None => [true; 3],
-            };
-            (row, ok)
-        };
+        let row_at = |i: usize| crate::ranges::row_of(&x, v.as_ref(), i);
         // The checks first, on a copy of the continuity: a refused batch steps nothing.
         let weight = self.leg_weight_n();
         let limit = ranges::force_limit_n(Some(weight));

@@ -2,13 +2,35 @@
 //! `INPUT_RANGES` and the quiet-load check that `orthosis.io.checks` calls on a recording's blocks
 //! (the same check `Estimator.run` makes on its batch).
 
-use numpy::ndarray::Ix2;
+use numpy::ndarray::{ArrayView2, Ix2};
 use numpy::{AllowTypeChange, PyArrayLikeDyn, PyUntypedArrayMethods};
 use orthosis_estimator::ranges::{self as r, QuietLoad, QuietWindows};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
 use crate::error::{ParameterError, ShapeError};
+
+/// Row `i` of an `(N, 6)` sample array and of its `(N, 3)` validity (all valid without one); the
+/// caller has checked the shapes.
+pub(crate) fn row_of(
+    x: &ArrayView2<'_, f64>,
+    v: Option<&ArrayView2<'_, bool>>,
+    i: usize,
+) -> ([f64; 6], [bool; 3]) {
+    let row = [
+        x[[i, 0]],
+        x[[i, 1]],
+        x[[i, 2]],
+        x[[i, 3]],
+        x[[i, 4]],
+        x[[i, 5]],
+    ];
+    let ok = match v {
+        Some(v) => [v[[i, 0]], v[[i, 1]], v[[i, 2]]],
+        None => [true; 3],
+    };
+    (row, ok)
+}
 
 /// A quiet window's verdict: `(posture, first_row, last_row, load_n, fraction, low)`.
 type QuietVerdict = (&'static str, usize, usize, f64, f64, bool);
@@ -87,19 +109,7 @@ pub fn quiet_load_check<'py>(
         .as_array()
         .into_dimensionality::<Ix2>()
         .map_err(|e| ShapeError::new_err(e.to_string()))?;
-    let rows = (0..n).map(|i| {
-        (
-            [
-                x[[i, 0]],
-                x[[i, 1]],
-                x[[i, 2]],
-                x[[i, 3]],
-                x[[i, 4]],
-                x[[i, 5]],
-            ],
-            [v[[i, 0]], v[[i, 1]], v[[i, 2]]],
-        )
-    });
+    let rows = (0..n).map(|i| row_of(&x, Some(&v), i));
     Ok(first_quiet_load(rows, dt_s, leg_weight_n).map(|q| {
         (
             q.posture.label(),
