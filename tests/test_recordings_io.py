@@ -501,3 +501,47 @@ def test_obs_flagged_valid_after_any_start_is_within_4_nm(motion: dict) -> None:
         worst = max(worst, float(err[ok].max()))
     assert worst <= 4.0, worst
     assert starts["rest"] >= 5 and starts["moving"] >= 5, starts
+
+
+@pytest.mark.parametrize("gap", [150, 500, 3000])
+def test_after_a_long_loss_the_estimates_restart_as_a_fresh_estimator(
+    motion: dict, gap: int
+) -> None:
+    """Every input lost for longer than 100 samples: from the first sample back, a fresh start.
+
+    The filters restart there, so the estimates (and flags) are a fresh estimator's on the same
+    samples; before, OBS read -591 N m flagged valid after a 0.5 s gap and ID -1e6 N m after 1 h.
+    """
+    s, v = motion["samples"], np.ones((motion["samples"].shape[0], 3), dtype=bool)
+    back = 1300  # mid-rise
+    est = orthosis.Estimator()
+    est.run(s[:1000], v[:1000])
+    est.run(np.zeros((gap, 6)), np.zeros((gap, 3), dtype=bool))
+    after = est.run(s[back:], v[back:], full=True)
+    fresh = orthosis.Estimator().run(s[back:], v[back:], full=True)
+    for key in ("id", "grf", "obs", "disturbance", "valid", "state", "svf"):
+        np.testing.assert_array_equal(after[key], fresh[key], err_msg=key)
+    ok = after["valid"][:, 2]
+    assert int(np.argmax(ok)) == 500  # moving: the start window
+    assert np.abs(after["obs"][:, 1] - motion["ref"][back:])[ok].max() < 4.0
+
+
+def test_held_forces_make_obs_invalid_and_restart_it(motion: dict) -> None:
+    """The insole lost for more than 5 samples: OBS invalid from the 6th, then restarted.
+
+    The observer restarts when the forces are back (mid-rise: the 0.5 s window). Wherever OBS is
+    flagged valid it is within 5.5 N m of the truth for insole losses of 3 to 1000 samples at any
+    point (measured: 5.33 N m; before this rule 109 N m after a 1 s loss).
+    """
+    s, ref = motion["samples"], motion["ref"]
+    worst = 0.0
+    for length in (3, 6, 20, 300, 1000):
+        for start in range(300, 2000, 100):
+            v = np.ones((s.shape[0], 3), dtype=bool)
+            v[start : start + length, 2] = False
+            e = orthosis.Estimator().run(s, v)
+            ok = e["valid"][:, 2]
+            if length > 5:
+                assert not ok[start + 5 : start + length].any()
+            worst = max(worst, float(np.abs(e["obs"][:, 1] - ref)[ok].max()))
+    assert worst < 5.5, worst

@@ -344,6 +344,10 @@ pub struct Estimator {
     id_settle: u32,
     /// Consecutive predict-only samples of the observer (saturating).
     predict_run: u32,
+    /// Consecutive samples with the insole lost: the forces, and the EKF's input, held.
+    held_run: u32,
+    /// The forces were held too long: the observer restarts once angles and forces are back.
+    obs_input_stale: bool,
     /// Valid samples the observer still needs after a long predict-only run.
     obs_recover: u32,
     /// Samples the observer's estimate is invalid after a start not at rest
@@ -381,7 +385,9 @@ struct RestWatch {
 /// the run without the gap 4 samples later.
 pub const OBS_MAX_PREDICT_SAMPLES: u32 = 5;
 
-/// Upper bound of the observer's recovery window after a long predict-only run (samples).
+/// Upper bound of the observer's recovery window after a long predict-only run (samples); a
+/// longer run without both angles restarts the observer on the first sample back (the start's
+/// rule, [`OBS_START_SETTLE_S`], follows).
 pub const OBS_RECOVER_MAX_SAMPLES: u32 = 100;
 
 /// After a start that is not at rest the observer's estimate is invalid for this long (s;
@@ -441,6 +447,8 @@ impl Estimator {
             angles_run: 0,
             id_settle: svf.settle_samples(),
             predict_run: 0,
+            held_run: 0,
+            obs_input_stale: false,
             obs_recover: 0,
             obs_start_settle: obs_start_settle_samples(cfg.dt),
             obs_start_left: 0,
@@ -519,6 +527,8 @@ impl Estimator {
     fn clear_runs(&mut self) {
         self.angles_run = 0;
         self.predict_run = 0;
+        self.held_run = 0;
+        self.obs_input_stale = false;
         self.obs_recover = 0;
         self.obs_start_left = 0;
         self.rest_watch = None;
@@ -626,6 +636,39 @@ impl Estimator {
             self.apply_seat(mean);
         }
 
+        // Back after a long loss of the angles: the filters restart on this sample, as at a start
+        // (their extrapolated or predicted states say nothing about the leg any more).
+        let back_after_long_loss = self.started && both && self.predict_run > self.id_settle;
+        // Forces held (a lost insole) for more than a few samples leave the EKF's input stale:
+        // mid-rise the held GRF torque is tens of N m off within 20 samples and z^ absorbs the
+        // error, so it is as wrong as after a start. Invalid while held; the observer restarts
+        // when both angles and the forces are back.
+        let forces_were_held = self.held_run > OBS_MAX_PREDICT_SAMPLES;
+        self.held_run = if insole_ok {
+            0
+        } else {
+            self.held_run.saturating_add(1)
+        };
+        if forces_were_held && insole_ok && self.started {
+            self.obs_input_stale = true;
+        }
+        let observer_restart = self.started
+            && both
+            && insole_ok
+            && ((back_after_long_loss && self.predict_run > OBS_RECOVER_MAX_SAMPLES)
+                || self.obs_input_stale);
+        if observer_restart {
+            self.obs_input_stale = false;
+        }
+        if back_after_long_loss {
+            for f in self.svf.iter_mut().chain(self.shear_svf.iter_mut()) {
+                f.reset();
+            }
+        }
+        if observer_restart {
+            self.obs.reset(); // started again on this sample below
+        }
+
         // SVF on [phi1, phi2]; extrapolate a missing channel.
         let in1 = if ankle_ok {
             q_meas.x
@@ -648,9 +691,10 @@ impl Estimator {
         // Settling (honest validity): ID is valid only once both angles have been valid for the
         // SVF's settling window; the observer through a short predict-only run only, and after a
         // long one once it has recovered.
-        if !self.started {
-            // The EKF starts at rest on this sample: valid once the start proves to be at rest,
-            // or once it has converged.
+        if !self.started || observer_restart {
+            // The EKF starts (or restarted) at rest on this sample: valid once it proves to be at
+            // rest, or once it has converged.
+            self.predict_run = 0; // (the loss before a restart needs no recovery of its own)
             self.obs_start_left = self.obs_start_settle.saturating_add(1);
             self.rest_watch = Some(RestWatch {
                 samples: 0,
@@ -691,6 +735,8 @@ impl Estimator {
         }
         let id_settled = self.angles_run >= self.id_settle;
         let obs_settled = self.predict_run <= OBS_MAX_PREDICT_SAMPLES
+            && self.held_run <= OBS_MAX_PREDICT_SAMPLES
+            && !self.obs_input_stale
             && self.obs_recover == 0
             && self.obs_start_left == 0;
 

@@ -490,9 +490,10 @@ impl Node {
                 *divergence = true;
             }
         }
-        if est.obs_valid {
-            self.last_disturbance = Some(z);
-        }
+        // The rate gate compares consecutive valid samples only: a sample the observer is not
+        // valid in (its start window, a restart after a long loss, held forces) may move z^ by
+        // any amount, which is no divergence.
+        self.last_disturbance = if est.obs_valid { Some(z) } else { None };
 
         let complete = enc.is_some() && ins.is_some();
         let c = &mut self.sample_counts;
