@@ -237,11 +237,11 @@ def test_invalid_angles_predict_only(
             gap = 0
         expected_obs[k] = gap <= 5 and recover == 0 and k >= settle - 1
     # The forces held through more than 5 samples (insole lost at 1200-1219, mid-rise): invalid
-    # from the 6th held sample on, and once they are back the observer restarts on them; the leg
-    # moving, its 0.5 s start window outlasts this run.
-    expected_obs[1205:] = False
+    # from the 6th held sample on, and once they are back for the core's OBS_HELD_RECOVERY,
+    # 3 * 20 + 60 = 120 valid samples (the one they are back on included).
+    expected_obs[1205 : 1220 + 120 - 1] = False
     np.testing.assert_array_equal(out["valid"][:, 2], expected_obs)
-    assert out["valid"][1204, 2]
+    assert out["valid"][1204, 2] and out["valid"][1339, 2]
     assert not out["valid"][305:320, 2].any() and out["valid"][320, 2]
     assert not out["valid"][905:1000, 2].any() and out["valid"][1000, 2]
 

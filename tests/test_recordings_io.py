@@ -526,10 +526,11 @@ def test_after_a_long_loss_the_estimates_restart_as_a_fresh_estimator(
     assert np.abs(after["obs"][:, 1] - motion["ref"][back:])[ok].max() < 4.0
 
 
-def test_held_forces_make_obs_invalid_and_restart_it(motion: dict) -> None:
-    """The insole lost for more than 5 samples: OBS invalid from the 6th, then restarted.
+def test_held_forces_make_obs_invalid_until_it_recovers(motion: dict) -> None:
+    """The insole lost for more than 5 samples: OBS invalid from the 6th, then recovering.
 
-    The observer restarts when the forces are back (mid-rise: the 0.5 s window). Wherever OBS is
+    Once the forces are back OBS is invalid for 3 n + 60 samples after a hold of n <= 100, and the
+    observer restarts after a longer one (mid-rise: the 0.5 s window). Wherever OBS is
     flagged valid it is within 5.5 N m of the truth for insole losses of 3 to 1000 samples at any
     point (measured: 5.33 N m; before this rule 109 N m after a 1 s loss).
     """

@@ -359,6 +359,19 @@ pub struct Estimator {
     rest_watch: Option<RestWatch>,
 }
 
+/// After forces held for `n` samples (`OBS_MAX_PREDICT_SAMPLES < n <= OBS_RECOVER_MAX_SAMPLES`)
+/// the observer's estimate is invalid for `OBS_HELD_RECOVERY.0 * n + OBS_HELD_RECOVERY.1` valid
+/// samples once they are back. Measured on the `noise` scenario at 1 kHz, every 20 samples from
+/// 0.6 s to 2 s: after an insole loss of 20, 50 and 100 samples the OBS knee torque is back
+/// within 1 N m of the run without the loss 117, 188 and 291 samples later (this gives 120, 210
+/// and 360).
+pub const OBS_HELD_RECOVERY: (u32, u32) = (3, 60);
+
+fn held_recovery_samples(n: u32) -> u32 {
+    n.saturating_mul(OBS_HELD_RECOVERY.0)
+        .saturating_add(OBS_HELD_RECOVERY.1)
+}
+
 /// [`OBS_START_SETTLE_S`] in samples of `dt` (rounded up; at least one).
 fn obs_start_settle_samples(dt: f64) -> u32 {
     let n = libm::ceil(OBS_START_SETTLE_S / dt - 1e-9);
@@ -641,16 +654,21 @@ impl Estimator {
         let back_after_long_loss = self.started && both && self.predict_run > self.id_settle;
         // Forces held (a lost insole) for more than a few samples leave the EKF's input stale:
         // mid-rise the held GRF torque is tens of N m off within 20 samples and z^ absorbs the
-        // error, so it is as wrong as after a start. Invalid while held; the observer restarts
-        // when both angles and the forces are back.
-        let forces_were_held = self.held_run > OBS_MAX_PREDICT_SAMPLES;
+        // error, then needs hundreds of samples to give it back. Invalid while held; once the
+        // forces are back, invalid for OBS_HELD_RECOVERY (a hold of up to
+        // OBS_RECOVER_MAX_SAMPLES) or until the observer has restarted (a longer one).
+        let held = self.held_run;
         self.held_run = if insole_ok {
             0
         } else {
             self.held_run.saturating_add(1)
         };
-        if forces_were_held && insole_ok && self.started {
-            self.obs_input_stale = true;
+        if insole_ok && self.started && held > OBS_MAX_PREDICT_SAMPLES {
+            if held > OBS_RECOVER_MAX_SAMPLES {
+                self.obs_input_stale = true;
+            } else {
+                self.obs_recover = self.obs_recover.max(held_recovery_samples(held));
+            }
         }
         let observer_restart = self.started
             && both
@@ -705,7 +723,9 @@ impl Estimator {
         if both {
             self.angles_run = self.angles_run.saturating_add(1);
             if self.predict_run > OBS_MAX_PREDICT_SAMPLES {
-                self.obs_recover = self.predict_run.min(OBS_RECOVER_MAX_SAMPLES);
+                self.obs_recover = self
+                    .obs_recover
+                    .max(self.predict_run.min(OBS_RECOVER_MAX_SAMPLES));
             } else if self.obs_recover > 0 {
                 self.obs_recover -= 1;
             }
