@@ -65,6 +65,13 @@ pub const FORCE_LIMIT_MIN_N: f64 = 5000.0;
 /// ... and at least this many leg weights ([`leg_weight_n`]): a jump lands with a few body weights.
 pub const FORCE_LIMIT_LEG_WEIGHTS: f64 = 6.0;
 
+/// A recording's or a batch's sample interval may differ from a whole number `n >= 1` of periods
+/// `dt` by this fraction of `dt` (timestamp jitter): `orthosis estimate` places such an interval
+/// on the grid as one step (`n = 1`) or `n - 1` lost samples, `Estimator.run(time_s=...)` accepts
+/// an interval within `dt (1 - f) < d <= dt (1 + f)`. Below one half, an interval never lies within
+/// the tolerance of two whole numbers of periods.
+pub const TIME_JITTER_FRACTION: f64 = 0.45;
+
 /// The largest angular speed of a human joint (rad/s) for the continuity check. The fastest knee
 /// motions recorded, the knee extension of a kick, stay below about 30 rad/s (sprinting's swing
 /// about 20 rad/s, a sit-to-stand about 3 rad/s); 50 rad/s leaves a margin for any recording while

@@ -201,32 +201,36 @@ pub fn write_csv<'py>(
     .map_err(|e| pyo3::exceptions::PyOSError::new_err(e.to_string()))
 }
 
-/// Whether every line of a CSV file has `want` commas: the first newline-ended line (the header)
-/// is not checked, a line that is empty (but for a `\r`) is skipped, and a last line without a
-/// line end is checked whatever its length.
+/// Whether every line of a CSV file has `want` separators: the first newline-ended line (the
+/// header) is not checked, a line that is empty (but for a `\r`) is skipped, and a last line
+/// without a line end is checked whatever its length.
 ///
 /// Parameters
 /// ----------
 /// path : str
 ///     The file.
 /// want : int
-///     Commas per line (the header's fields less one).
+///     Separators per line (the header's fields less one).
+/// separator : int
+///     The separator byte (``ord(",")`` by default; ``;`` and tab for other exports).
 ///
 /// Returns
 /// -------
 /// int or None
 ///     The 1-based number of the first line that has another count, or None.
 #[pyfunction]
+#[pyo3(signature = (path, want, separator = b','))]
 pub fn csv_bad_field_count(
     py: Python<'_>,
     path: std::path::PathBuf,
     want: u64,
+    separator: u8,
 ) -> PyResult<Option<u64>> {
     use std::io::Read;
     py.detach(|| -> std::io::Result<Option<u64>> {
         let mut f = std::fs::File::open(&path)?;
         let mut buf = vec![0u8; 1 << 22];
-        let mut counter = FieldCounter::new(want);
+        let mut counter = FieldCounter::new(want, separator);
         loop {
             let got = f.read(&mut buf)?;
             if got == 0 {
@@ -244,7 +248,9 @@ pub fn csv_bad_field_count(
 /// The state of [`csv_bad_field_count`] between the pieces of a file.
 struct FieldCounter {
     want: u64,
-    /// The current line (1-based), its commas so far, its length so far, its last byte.
+    /// The separator byte.
+    sep: u8,
+    /// The current line (1-based), its separators so far, its length so far, its last byte.
     line: u64,
     commas: u64,
     len: u64,
@@ -252,9 +258,10 @@ struct FieldCounter {
 }
 
 impl FieldCounter {
-    fn new(want: u64) -> Self {
+    fn new(want: u64, sep: u8) -> Self {
         Self {
             want,
+            sep,
             line: 1,
             commas: 0,
             len: 0,
@@ -275,7 +282,7 @@ impl FieldCounter {
         None
     }
 
-    /// The next bytes of the file: line ends found by memchr, the commas of each line counted
+    /// The next bytes of the file: line ends found by memchr, the separators of each line counted
     /// (a loop the compiler vectorizes).
     fn feed(&mut self, data: &[u8]) -> Option<u64> {
         let mut start = 0;
@@ -296,7 +303,8 @@ impl FieldCounter {
         if let Some(&c) = part.last() {
             self.last = c;
         }
-        self.commas += part.iter().map(|&c| u64::from(c == b',')).sum::<u64>();
+        let sep = self.sep;
+        self.commas += part.iter().map(|&c| u64::from(c == sep)).sum::<u64>();
         self.len += part.len() as u64;
     }
 
@@ -311,7 +319,7 @@ mod tests {
     use super::FieldCounter;
 
     /// The byte-by-byte rule the bit masks must follow.
-    fn reference(data: &[u8], want: u64) -> Option<u64> {
+    fn reference(data: &[u8], want: u64, sep: u8) -> Option<u64> {
         let (mut line, mut commas, mut len, mut last) = (1u64, 0u64, 0u64, 0u8);
         for &c in data {
             if c == b'\n' {
@@ -324,7 +332,7 @@ mod tests {
                 len = 0;
                 last = c;
             } else {
-                commas += u64::from(c == b',');
+                commas += u64::from(c == sep);
                 len += 1;
                 last = c;
             }
@@ -342,18 +350,20 @@ mod tests {
                 seed ^= seed << 13;
                 seed ^= seed >> 7;
                 seed ^= seed << 17;
-                data.push([b'1', b',', b'\n', b'\r', b'.', b','][(seed % 6) as usize]);
+                data.push([b'1', b',', b'\n', b'\r', b';', b',', b'\t', b';'][(seed % 8) as usize]);
             }
-            for split in [n / 3, n / 2, n] {
-                let mut c = FieldCounter::new(2);
-                let (a, b) = data.split_at(split);
-                let got = c.feed(a).or_else(|| c.feed(b)).or_else(|| c.finish());
-                assert_eq!(
-                    got,
-                    reference(&data, 2),
-                    "{:?}",
-                    String::from_utf8_lossy(&data)
-                );
+            for sep in [b',', b';', b'\t'] {
+                for split in [n / 3, n / 2, n] {
+                    let mut c = FieldCounter::new(2, sep);
+                    let (a, b) = data.split_at(split);
+                    let got = c.feed(a).or_else(|| c.feed(b)).or_else(|| c.finish());
+                    assert_eq!(
+                        got,
+                        reference(&data, 2, sep),
+                        "{:?}",
+                        String::from_utf8_lossy(&data)
+                    );
+                }
             }
         }
     }

@@ -8,7 +8,7 @@ use orthosis_estimator::ranges::{
     MAX_JOINT_SPEED_RAD_S,
 };
 use orthosis_estimator::{
-    Estimates, Estimator, EstimatorConfig, InputValidity, Labelled, Sample, STEP_JITTER_FRACTION,
+    Estimates, Estimator, EstimatorConfig, InputValidity, Labelled, Sample,
 };
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyDictMethods};
@@ -241,8 +241,8 @@ impl PyEstimator {
         ranges::leg_weight_n(&self.cfg.body, &self.cfg.foot)
     }
 
-    /// `run(time_s=...)`: the data's rate is the configuration's, every interval dt +- 50 %
-    /// (from the previous call's last time too).
+    /// `run(time_s=...)`: the data's rate is the configuration's, every interval dt +-
+    /// [`ranges::TIME_JITTER_FRACTION`] (from the previous call's last time too).
     fn check_times(&self, t: &[f64]) -> PyResult<()> {
         let dt = self.cfg.dt;
         let fix = |rate_hz: f64| {
@@ -272,7 +272,7 @@ impl PyEstimator {
         let offset = usize::from(self.last_time_s.is_none());
         let mut sorted = intervals.clone();
         let med = median(&mut sorted);
-        let f = STEP_JITTER_FRACTION;
+        let f = ranges::TIME_JITTER_FRACTION;
         if !(med > dt * (1.0 - f) && med <= dt * (1.0 + f)) {
             let rate = if med > 0.0 {
                 format!(
@@ -490,8 +490,9 @@ impl PyEstimator {
     /// row n is at `t0_us + round(n * dt)` us. The rate comes from the configuration, not from
     /// the data: `EstimatorConfig(dt=...)` (s, 1 ms by default, any positive rate); give the
     /// rows' times as `time_s` (N,) (s) to have them checked against it: the data's rate must
-    /// be the configuration's and every interval dt +- 50 % (`SampleTimeError` otherwise; lost
-    /// samples are rows flagged invalid); the output times stay on the grid. Continues from the
+    /// be the configuration's and every interval dt +- 45 % (`INPUT_RANGES["jitter_fraction"]`;
+    /// `SampleTimeError` otherwise; lost samples are rows flagged invalid); the output times stay
+    /// on the grid. Continues from the
     /// current state: without `t0_us` the time continues the previous call's (0 on a fresh or
     /// reset estimator); a `t0_us` that does not follow the previous sample by dt raises
     /// `SampleTimeError` (call `reset()` first to start a new recording).

@@ -44,6 +44,7 @@ pub fn table(py: Python<'_>) -> PyResult<Bound<'_, PyDict>> {
     d.set_item("degrees_above_rad", r::DEGREES_ABOVE_RAD)?;
     d.set_item("force_limit_min_n", r::FORCE_LIMIT_MIN_N)?;
     d.set_item("force_limit_leg_weights", r::FORCE_LIMIT_LEG_WEIGHTS)?;
+    d.set_item("jitter_fraction", r::TIME_JITTER_FRACTION)?;
     d.set_item("max_joint_speed_rad_s", r::MAX_JOINT_SPEED_RAD_S)?;
     d.set_item("jump_margin_rad", r::JUMP_MARGIN_RAD)?;
     d.set_item("quiet_window_s", r::QUIET_WINDOW_S)?;
