@@ -102,33 +102,40 @@ def test_columns_onto_our_names_still_work(
 # --- 2. a column of ours that the chosen form does not use -------------------------------------
 
 
+def _total_shear_beside_cells(c: dict) -> None:
+    c["shear_force_n"] = c.pop("toe_shear_n") + c.pop("heel_shear_n")
+
+
+def _both_insole_forms(c: dict) -> None:
+    c["normal_force_n"] = c["toe_normal_n"] + c["heel_normal_n"]
+    c["cop_m"] = np.zeros_like(c["toe_normal_n"])
+
+
+def _cop_without_total(c: dict) -> None:
+    c["cop_m"] = np.zeros_like(c["toe_normal_n"])
+
+
+def _rad_and_deg(c: dict) -> None:
+    c["ankle_angle_deg"] = np.degrees(c["ankle_angle_rad"])
+
+
+def _two_times(c: dict) -> None:
+    c["time_ms"] = c["time_s"] * 1e3
+
+
 @pytest.mark.parametrize(
     ("change", "parts"),
     [
         (
-            lambda c: c.update(shear_force_n=c["toe_shear_n"] + c["heel_shear_n"])
-            or c.pop("toe_shear_n")
-            or c.pop("heel_shear_n"),
+            _total_shear_beside_cells,
             ("'shear_force_n'", "normal_force_n + cop_m", "toe_shear_n and heel_shear_n"),
         ),
-        (
-            lambda c: c.update(normal_force_n=c["toe_normal_n"] + c["heel_normal_n"], cop_m=0 * c["toe_normal_n"]),
-            ("'normal_force_n'", "toe_normal_n + heel_normal_n", "one insole form"),
-        ),
-        (
-            lambda c: c.update(cop_m=0 * c["toe_normal_n"]),
-            ("'cop_m'", "normal_force_n + cop_m"),
-        ),
-        (
-            lambda c: c.update(ankle_angle_deg=np.degrees(c["ankle_angle_rad"])),
-            ("'ankle_angle_deg'", "'ankle_angle_rad'", "one of them"),
-        ),
-        (
-            lambda c: c.update(time_ms=c["time_s"] * 1e3),
-            ("'time_ms'", "'time_s'", "one of them"),
-        ),
+        (_both_insole_forms, ("'normal_force_n'", "toe_normal_n + heel_normal_n", "one insole form")),
+        (_cop_without_total, ("'cop_m'", "normal_force_n + cop_m")),
+        (_rad_and_deg, ("'ankle_angle_deg'", "'ankle_angle_rad'", "one of them")),
+        (_two_times, ("'time_ms'", "'time_s'", "one of them")),
     ],
-    ids=["shear-total-with-cells", "both-insole-forms", "cop-without-total", "rad-and-deg", "two-times"],
+    ids=["shear-total-beside-cells", "both-insole-forms", "cop-without-total", "rad-and-deg", "two-times"],
 )
 def test_an_input_column_the_form_does_not_use_is_an_error(
     recorded: dict, tmp_path: Path, capsys: pytest.CaptureFixture[str], change: object, parts: tuple
@@ -252,7 +259,7 @@ def test_a_bad_cell_in_a_semicolon_file_is_located(
     _refused(path, capsys, parts=(":8:", "column 'ankle_angle_rad'", "not a number"))
     text[7] = text[7] + ";1"
     path.write_text("\n".join(text) + "\n")
-    _refused(path, capsys, parts=(":8:", "8 fields, the header has 7", "';'"))
+    _refused(path, capsys, parts=(":8:", "9 fields, the header has 8", "';'"))
 
 
 def test_decimal_commas_in_a_comma_file_get_a_hint(
@@ -298,6 +305,7 @@ def test_microseconds_in_time_s_are_told_from_milliseconds(
     status, err, _, out = _estimate(path, capsys, "--columns", "time_us=time_s")
     assert status == 0, err
     assert out.read_bytes() == recorded["est"], "the hint's fix works"
+    out.unlink()
     cols["time_s"] = cols["time_s"] * 1e-3
     write_csv(path, cols)
     _refused(path, capsys, parts=("milliseconds", "time_ms"))
@@ -326,10 +334,12 @@ def test_negative_times_name_the_line_and_start_0_estimates_from_the_trigger(
     path = tmp_path / "trigger.csv"
     write_csv(path, cols)
     _refused(path, capsys, parts=(":2:", "time_s is -0.5", "--start 0"))
-    status, err, doc, _ = _estimate(path, capsys, "--start", "0")
+    status, err, doc, out = _estimate(path, capsys, "--start", "0")
     assert status == 0, err
     assert doc is not None and doc["rows"] == 2501
-    _refused(path, capsys, "--start", "-0.1", parts=(":402:", "--start 0"))
+    out.unlink()
+    first = int(np.argmax(cols["time_s"] >= -0.1))
+    _refused(path, capsys, "--start", "-0.1", parts=(f":{first + 2}:", "--start 0"))
 
 
 # --- 7. one jitter tolerance ----------------------------------------------------------------------

@@ -24,7 +24,11 @@ column (as the file calls it), the line and the likely cause:
     seat it would still carry the shank and the foot, ``(m1 + m_foot) g`` = 53.5 N, 0.106 leg
     shares. The bound is half of that, 0.05: the margin covers a foot partly unloaded and body
     parameters 2x off, while forces in kg (10.5 N, 0.021 leg shares) are 2.4 times below it. A foot
-    off the ground while seated reads as kg too (the message says so).
+    off the ground while seated reads as kg too (the message says so);
+
+  - in either posture a negative load is not kg but the sign: compression is positive here,
+    while a force plate's export gives the reaction on the body or the plate with the other sign
+    ("the forces are negative: negate them").
 """
 
 from __future__ import annotations
@@ -143,6 +147,12 @@ class Checker:
         last = b.line[j]
         weight = self.leg_weight_n
         name = "normal_force_n" if self.total_form else "toe_normal_n + heel_normal_n"
+        if load < 0:
+            raise PlausibilityError(
+                f"{self.path}:{first}-{last}: {name}: {posture} still, the insole carries "
+                f"{load:.1f} N: the forces are negative, but compression is positive here (a "
+                "force plate's reaction sign?): negate them"
+            )
         if posture == "sitting":
             raise PlausibilityError(
                 f"{self.path}:{first}-{last}: {name}: sitting still, the insole carries "

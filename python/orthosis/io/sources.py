@@ -6,6 +6,14 @@ read; pyarrow's streaming reader parsed this project's files 3-4 times slower on
 exactly ``block_rows`` rows;
 OpenSim ``.mot``/``.sto`` and C3D files are read whole (they are small: a C3D file holds minutes,
 not hours). A header's names are stripped of spaces and of a UTF-8 byte-order mark.
+
+Spreadsheet exports
+    The separator is the one of ``,``, ``;`` and tab that the header line holds most often (a
+    comma on a tie or a one-column header). With ``;`` or tab, a comma in the first 64 KB of data
+    means decimal commas (``1,5``), read as such; with ``,`` a row of more fields than the header
+    and no ``.`` is reported as decimal commas (save with ``;`` as the separator). A header that
+    is not UTF-8 is read as Windows-1252 (Latin-1's superset: ``°``, ``ä`` from older exports);
+    the data rows are numbers. A file with NUL bytes (or an ``.xlsx`` workbook) is not text.
 """
 
 from __future__ import annotations
@@ -13,6 +21,7 @@ from __future__ import annotations
 import csv
 import io
 import math
+import re
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
@@ -77,23 +86,72 @@ class Source:
     metadata: dict[str, object] | None = None
 
 
-def _header(path: Path) -> list[str]:
+#: The separators a header is searched for, the first winning a tie.
+SEPARATORS = (",", ";", "\t")
+#: Bytes of data after the header searched for a decimal comma.
+DECIMAL_SAMPLE_BYTES = 1 << 16
+
+
+@dataclass(frozen=True)
+class Dialect:
+    """How a CSV file is written (see the module docstring).
+
+    Attributes
+    ----------
+    separator : str
+        ``,``, ``;`` or a tab.
+    decimal_comma : bool
+        Numbers are written ``1,5``.
+    encoding : str
+        The header's encoding (``utf-8-sig`` or ``cp1252``).
+    """
+
+    separator: str = ","
+    decimal_comma: bool = False
+    encoding: str = "utf-8-sig"
+
+    def describe(self) -> str:
+        """The separator as a message shows it."""
+        return "tab" if self.separator == "\t" else repr(self.separator)
+
+
+def _header(path: Path) -> tuple[list[str], Dialect]:
     try:
-        with Path(path).open(encoding="utf-8-sig", newline="") as fh:
-            line = fh.readline()
+        with Path(path).open("rb") as fh:
+            raw = fh.readline()
+            sample = fh.read(DECIMAL_SAMPLE_BYTES)
     except OSError as exc:
         raise ConfigError(f"cannot read {path}: {exc.strerror}") from exc
-    except UnicodeDecodeError as exc:
-        raise ShapeError(f"{path}: not a text (CSV) file: {exc.reason}") from None
-    names = [h.strip() for h in next(csv.reader([line]), [])]
+    if raw.startswith(b"PK\x03\x04"):
+        raise ShapeError(
+            f"{path}: not a text (CSV) file: it looks like an Excel workbook (.xlsx); save it as "
+            "CSV"
+        )
+    if b"\x00" in raw or b"\x00" in sample:
+        raise ShapeError(f"{path}: not a text (CSV) file: it holds NUL bytes")
+    encoding = "utf-8-sig"
+    try:
+        line = raw.decode(encoding)
+    except UnicodeDecodeError:
+        encoding = "cp1252"
+        try:
+            line = raw.decode(encoding)
+        except UnicodeDecodeError:
+            encoding = "latin-1"
+            line = raw.decode(encoding)
+    line = line.rstrip("\r\n")
+    counts = [line.count(sep) for sep in SEPARATORS]
+    separator = SEPARATORS[counts.index(max(counts))] if max(counts) else ","
+    decimal_comma = separator != "," and b"," in sample
+    names = [h.strip() for h in next(csv.reader([line], delimiter=separator), [])]
     if not names or names == [""]:
         raise ShapeError(f"{path}: expected a header row and at least one data row")
     if len(set(names)) != len(names):
         raise ShapeError(f"{path}: duplicate column names in the header")
-    return names
+    return names, Dialect(separator, decimal_comma, encoding)
 
 
-def _check_tail(path: Path) -> None:
+def _check_tail(path: Path, separator: str = ",") -> None:
     """Refuse a file whose last line has no line end and an empty last cell (cut mid-write)."""
     with Path(path).open("rb") as fh:
         fh.seek(0, io.SEEK_END)
@@ -102,7 +160,7 @@ def _check_tail(path: Path) -> None:
         tail = fh.read()
     if tail and not tail.endswith((b"\n", b"\r")):
         last = tail.rsplit(b"\n", 1)[-1]
-        if last.rstrip().endswith(b",") or not last.strip():
+        if last.rstrip(b"\r\n ").endswith(separator.encode()) or not last.strip():
             with Path(path).open("rb") as fh:
                 line = sum(chunk.count(b"\n") for chunk in iter(lambda: fh.read(1 << 20), b"")) + 1
             raise ShapeError(
@@ -111,7 +169,7 @@ def _check_tail(path: Path) -> None:
             )
 
 
-def _check_field_counts(path: Path, names: list[str]) -> Callable[[], None]:
+def _check_field_counts(path: Path, names: list[str], dialect: Dialect) -> Callable[[], None]:
     """Every non-blank line has as many fields as the header (polars pads a short row with nulls).
 
     The core counts the separators per line (one pass over the file, without the GIL) in a thread
@@ -127,7 +185,7 @@ def _check_field_counts(path: Path, names: list[str]) -> Callable[[], None]:
 
     def count() -> None:
         try:
-            verdict.append(csv_bad_field_count(path, len(names) - 1))
+            verdict.append(csv_bad_field_count(path, len(names) - 1, ord(dialect.separator)))
         except BaseException as exc:  # handed to the caller
             verdict.append(exc)
 
@@ -140,29 +198,44 @@ def _check_field_counts(path: Path, names: list[str]) -> Callable[[], None]:
         if isinstance(result, BaseException):
             raise result
         if result is not None:
-            raise _locate_bad_cell(path, names)
+            raise _locate_bad_cell(path, names, dialect)
 
     return wait
 
 
-def _locate_bad_cell(path: Path, names: list[str]) -> ShapeError:
+_DECIMAL_COMMA_HINT = (
+    "the numbers look like they have decimal commas: save the file with ';' as the separator "
+    "(read with decimal commas) or with '.' as the decimal mark"
+)
+
+
+def _locate_bad_cell(path: Path, names: list[str], dialect: Dialect | None = None) -> ShapeError:
     """Find the first malformed row or cell (the slow path, taken only after polars failed)."""
-    with Path(path).open(encoding="utf-8-sig", newline="") as fh:
-        reader = csv.reader(fh)
+    d = dialect or Dialect()
+    with Path(path).open(encoding=d.encoding, errors="replace", newline="") as fh:
+        reader = csv.reader(fh, delimiter=d.separator)
         next(reader, None)
         for i, row in enumerate(reader, start=2):
             if not row or (len(row) == 1 and not row[0].strip()):
                 continue
             if len(row) != len(names):
-                return ShapeError(f"{path}:{i}: {len(row)} fields, the header has {len(names)}")
+                msg = f"{path}:{i}: {len(row)} fields, the header has {len(names)}"
+                if d.separator != ",":
+                    msg += f" (separated by {d.describe()}, found in the header)"
+                elif len(row) > len(names) and not any("." in c for c in row):
+                    msg += f": {_DECIMAL_COMMA_HINT}"
+                return ShapeError(msg)
             for j, cell in enumerate(row):
                 text = cell.strip()
                 if text:
                     try:
-                        float(text)
+                        float(text.replace(",", ".") if d.decimal_comma else text)
                     except ValueError:
+                        hint = ""
+                        if not d.decimal_comma and re.fullmatch(r"[+-]?\d*,\d+", text):
+                            hint = f": {_DECIMAL_COMMA_HINT}"
                         return ShapeError(
-                            f"{path}:{i}: column {names[j]!r}: not a number: {cell!r}"
+                            f"{path}:{i}: column {names[j]!r}: not a number: {cell!r}{hint}"
                         )
     return ShapeError(f"{path}: cannot parse the file as CSV")
 
@@ -183,17 +256,20 @@ def csv_source(path: Path, *, block_rows: int = BLOCK_ROWS) -> Source:
         Its blocks, read on demand.
     """
     path = Path(path)
-    names = _header(path)
-    _check_tail(path)
-    fields_checked = _check_field_counts(path, names)
+    names, dialect = _header(path)
+    _check_tail(path, dialect.separator)
+    fields_checked = _check_field_counts(path, names, dialect)
     import polars as pl
 
     fields_checked()
 
     schema = {n: pl.Float64 for n in names}
+    kwargs: dict[str, object] = {}
+    if dialect.separator != ",":
+        kwargs = {"separator": dialect.separator, "decimal_comma": dialect.decimal_comma}
 
     def parse(data: bytes) -> dict[str, NDArray[np.float64]]:
-        df = pl.read_csv(data, has_header=False, schema=schema, encoding="utf8-lossy")
+        df = pl.read_csv(data, has_header=False, schema=schema, encoding="utf8-lossy", **kwargs)
         return {n: df.get_column(n).to_numpy().astype(np.float64, copy=False) for n in names}
 
     def chunks() -> Iterator[dict[str, NDArray[np.float64]]]:
@@ -240,7 +316,7 @@ def csv_source(path: Path, *, block_rows: int = BLOCK_ROWS) -> Source:
             if rest is not None:
                 yield Block(rest, line)
         except pl.exceptions.PolarsError:
-            raise _locate_bad_cell(path, names) from None
+            raise _locate_bad_cell(path, names, dialect) from None
 
     return Source(path, tuple(names), blocks())
 

@@ -7,8 +7,13 @@ Columns
     ``_deg``, ``knee_flexion_rad`` or ``_deg``, the insole as ``toe_normal_n`` + ``heel_normal_n``
     or as ``normal_force_n`` + ``cop_m`` (the centre of pressure along the foot, m, positive toward
     the toe, from the ankle), the shear as ``toe_shear_n`` + ``heel_shear_n`` or ``shear_force_n``
-    (optional: GRF without shear), the flags ``ankle_valid``, ``knee_valid``, ``insole_valid``.
-    A total force and CoP are split onto the two cells of the foot geometry (``FootParams``
+    (optional: GRF without shear), the flags ``ankle_valid``, ``knee_valid``, ``insole_valid``,
+    and ``reference_knee_nm`` (the metrics); :data:`OUR_NAMES` lists them, and ``--columns``
+    maps only onto these (other columns keep the file's names and are carried along). Each input
+    has one form: one time column, each angle in rad or deg, the insole as cells or as a total
+    (its shear in the same form); a column of ours that the chosen form does not use (say
+    ``shear_force_n`` beside ``toe_normal_n``) is an error, not dropped; so is an input column
+    empty in every row. A total force and CoP are split onto the two cells of the foot geometry (``FootParams``
     ``toe``, ``heel``): ``F_toe = F (s + heel) / (toe + heel)``, ``F_heel = F (toe - s) /
     (toe + heel)``, the shear in the same shares; the two forms give the same GRF torque.
 
@@ -21,15 +26,24 @@ The rate
     placed on the grid ``t0 + k dt`` by its interval to the previous row: an interval within
     +-45 % of a whole number ``n >= 1`` of periods is jitter (``n = 1``) or ``n - 1`` lost samples
     (stepped with every input invalid and flagged ``lost``); anything else is an error naming the
-    line (a non-increasing time, two rows in one period, jitter beyond 45 %). The estimates carry
-    the grid's times.
+    line (a non-increasing time, two rows in one period, jitter beyond 45 %). The 45 % is the
+    core's ``INPUT_RANGES["jitter_fraction"]``, the tolerance of ``Estimator.run(time_s=...)``
+    too. The estimates carry the grid's times, which start at 0 or later: a negative time (a
+    trigger-aligned export) is an error naming its line; ``--start 0`` estimates from the trigger
+    on. A ``time_s`` that advances by 0.5 or more per row is in another unit: by 20 or more,
+    microseconds (a rate of at most 50 kHz), else milliseconds (at least 50 Hz); a ``time_ms``
+    by 500 or more, microseconds.
 
 Several rates in one file
     A column filled in fewer than 60 % of the first block's rows (angles from motion capture at
-    100-200 Hz beside insoles at 1-2 kHz, the empty cells in between) is a slower stream: it is
-    interpolated linearly in time onto every row between two of its own samples that lie at most
-    1.5 of its median intervals apart; beyond that its input is invalid. Everything else is at the
-    file's (fastest) rate.
+    100-200 Hz beside insoles at 1-2 kHz, the empty cells in between) whose samples are regular
+    is a slower stream: its median interval is at least 1.5 periods and at least 90 % of its
+    intervals lie within ``max(1 + 0.45, 0.1 * median)`` periods of that median (a 300 Hz stream
+    on 1 kHz rows: 3 or 4 rows apart). It is interpolated linearly in time onto every row between
+    two of its own samples that lie at most 1.5 of its median intervals apart; beyond that its
+    input is invalid. Empty cells at random (dropouts: their intervals spread) are not a stream:
+    each marks its input invalid on its row, as everywhere else. Everything else is at the file's
+    (fastest) rate.
 
 Plausibility
     Each block is checked against physical ranges (:mod:`orthosis.io.checks`) before it is
@@ -46,7 +60,9 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from orthosis import _core
 from orthosis.errors import ConfigError, SampleTimeError, ShapeError
+from orthosis.io.estimate import REFERENCE_COLUMN
 from orthosis.io.sources import Block, Source
 
 # The sample columns in the core's order and the validity flag that covers each: the recording
@@ -55,6 +71,7 @@ from orthosis.recording import SAMPLE_COLUMNS, VALID_COLUMNS, VALID_OF_COLUMN
 
 __all__ = [
     "JITTER_FRACTION",
+    "OUR_NAMES",
     "SLOW_STREAM_FILL",
     "StreamBlock",
     "StreamOptions",
@@ -62,16 +79,41 @@ __all__ = [
     "parse_columns",
 ]
 
-#: An interval may differ from a whole number of periods by this fraction of the period.
-JITTER_FRACTION = 0.45
+#: An interval may differ from a whole number of periods by this fraction of the period (the
+#: core's, shared with ``Estimator.run(time_s=...)``).
+JITTER_FRACTION = float(_core.INPUT_RANGES["jitter_fraction"])  # type: ignore[arg-type]
 #: The highest sample rate (sample times are whole microseconds).
 MAX_RATE_HZ = 1e6
 #: A column filled in fewer of the first block's rows than this is a slower stream.
 SLOW_STREAM_FILL = 0.6
 #: A slower stream is interpolated across gaps of up to this many of its own intervals.
 SLOW_STREAM_GAP = 1.5
+#: A slower stream's median interval is at least this many periods ...
+SLOW_STREAM_MIN_PERIODS = 1.5
+#: ... and this share of its intervals lie near the median (see the module docstring) ...
+SLOW_STREAM_STEADY_SHARE = 0.9
+#: ... within this fraction of the median (or 1 + JITTER_FRACTION periods, the larger).
+SLOW_STREAM_SPREAD = 0.1
+#: A ``time_s`` advancing by this much per row or more is microseconds, below it milliseconds.
+MICROSECONDS_FROM = 20.0
 
 _TIME_SCALES = {"time_s": 1.0, "time_ms": 1e-3, "time_us": 1e-6}
+_ANGLES = tuple((n, n.replace("_rad", "_deg")) for n in SAMPLE_COLUMNS[:2])
+_CELLS = ("toe_normal_n", "heel_normal_n")
+_CELL_SHEAR = ("toe_shear_n", "heel_shear_n")
+_TOTAL = ("normal_force_n", "cop_m")
+_TOTAL_SHEAR = ("shear_force_n",)
+#: Every column name the reader knows: the ``ours`` side of ``--columns``.
+OUR_NAMES: tuple[str, ...] = (
+    *_TIME_SCALES,
+    *(n for pair in _ANGLES for n in pair),
+    *_CELLS,
+    *_CELL_SHEAR,
+    *_TOTAL,
+    *_TOTAL_SHEAR,
+    *VALID_COLUMNS,
+    REFERENCE_COLUMN,
+)
 
 
 def _snap(dt: float) -> float:
@@ -209,6 +251,7 @@ class RecordingStream:
                 f"--sample-rate-hz {rate:g} is above {MAX_RATE_HZ:g} Hz: sample times are whole "
                 "microseconds"
             )
+        self._check_targets()
         first = self._next_raw()
         if first is None:
             raise ShapeError(f"{self.path}: expected a header row and at least one data row")
@@ -221,17 +264,41 @@ class RecordingStream:
         self._time_s(first)  # validates the time column early
         self.dt_s, self._t_first = self._rate(first)
         self.t0_us = round(self._t_first * 1e6)
-        if self.t0_us < 0:
-            raise ShapeError(f"{self.path}: time_s must not be negative")
+        if self._t_first < 0 and options.start_s is None:
+            self._negative_time(first, 0)
         self._k_last = -1
         self._t_last = math.nan
         self._rows_read = 0
+        self._empty = list(self.inputs)
         self._find_slow(first)
         from orthosis.io.checks import Checker
 
         self._checker = Checker(self) if options.check else None
 
     # --- columns --------------------------------------------------------------------------
+
+    def _check_targets(self) -> None:
+        """Every ``--columns`` target is one of our names (a typo would be carried along)."""
+        import difflib
+
+        for theirs, ours in self.options.columns.items():
+            if ours not in OUR_NAMES:
+                close = difflib.get_close_matches(ours, OUR_NAMES, n=1)
+                guess = f"did you mean {close[0]!r}? " if close else ""
+                raise ConfigError(
+                    f"{self.path}: --columns {ours}={theirs}: {ours!r} is not one of our column "
+                    f"names ({guess}ours are: {', '.join(OUR_NAMES)}); a column under the "
+                    "file's own name needs no mapping"
+                )
+
+    def _their(self, ours: str) -> str:
+        """A column as messages name it: ours, and the file's name if mapped."""
+        theirs = next((t for t, o in self.options.columns.items() if o == ours), None)
+        return f"{ours!r} (the file's {theirs!r})" if theirs else repr(ours)
+
+    def _unused(self, have: set[str], name: str, why: str) -> None:
+        if name in have:
+            raise ShapeError(f"{self.path}: column {self._their(name)} is not used: {why}")
 
     def _next_raw(self) -> Block | None:
         rename = dict(self.options.columns)
@@ -254,10 +321,14 @@ class RecordingStream:
 
     def _resolve(self, names: tuple[str, ...]) -> None:
         have = set(names)
-        self.time_column = next((n for n in _TIME_SCALES if n in have), None)
+        times = [n for n in _TIME_SCALES if n in have]
+        self.time_column = times[0] if times else None
+        for other in times[1:]:
+            self._unused(have, other, f"the file has {times[0]!r} too: give one of them")
         self.angle_columns: list[tuple[str, bool]] = []
-        for name in SAMPLE_COLUMNS[:2]:
-            deg = name.replace("_rad", "_deg")
+        for name, deg in _ANGLES:
+            if name in have and deg in have:
+                self._unused(have, deg, f"the file has {name!r} too: give one of them")
             if name in have:
                 self.angle_columns.append((name, False))
             elif deg in have:
@@ -267,15 +338,36 @@ class RecordingStream:
                     f"{self.path}: missing column {name!r} or {deg!r} (the file has: "
                     f"{', '.join(names)}); map yours with --columns {deg}=NAME"
                 )
-        self.total_form = "toe_normal_n" not in have and "normal_force_n" in have
+        cells = "toe_normal_n + heel_normal_n"
+        total = "normal_force_n + cop_m"
+        self.total_form = not (have & set(_CELLS)) and "normal_force_n" in have
         if self.total_form:
+            for name in _CELL_SHEAR:
+                self._unused(
+                    have,
+                    name,
+                    f"the cells' shear goes with {cells}; with {total} give the total shear "
+                    "as shear_force_n",
+                )
             if "cop_m" not in have:
                 raise ShapeError(
                     f"{self.path}: normal_force_n needs cop_m (the centre of pressure)"
                 )
             self.has_shear = "shear_force_n" in have
         else:
-            for name in ("toe_normal_n", "heel_normal_n"):
+            for name in _TOTAL:
+                self._unused(
+                    have,
+                    name,
+                    f"it goes with {total}, the file has {cells}: give one insole form",
+                )
+            self._unused(
+                have,
+                "shear_force_n",
+                f"the total shear goes with {total}; with {cells} give toe_shear_n and "
+                "heel_shear_n",
+            )
+            for name in _CELLS:
                 if name not in have:
                     raise ShapeError(
                         f"{self.path}: missing column {name!r} (or normal_force_n and cop_m; "
@@ -332,10 +424,15 @@ class RecordingStream:
                 f"{self.path}: --sample-rate-hz {rate} disagrees with {self.time_column} "
                 f"({1.0 / dt:.6g} Hz)"
             )
-        if self.time_column == "time_s" and dt >= 0.5:
+        if self.time_column in ("time_s", "time_ms") and dt >= 0.5:
+            per_row = dt / _TIME_SCALES[self.time_column]
+            us = self.time_column == "time_ms" or per_row >= MICROSECONDS_FROM
+            unit, name = ("microseconds", "time_us") if us else ("milliseconds", "time_ms")
+            rate_there = 1.0 / (per_row * _TIME_SCALES[name])
             raise SampleTimeError(
-                f"{self.path}: time_s advances by {dt:g} per row ({1.0 / dt:.3g} Hz): the times "
-                "look like milliseconds; name the column time_ms (or --columns time_ms=NAME)"
+                f"{self.path}: {self.time_column} advances by {per_row:g} per row "
+                f"({1.0 / dt:.3g} Hz): the times look like {unit} ({rate_there:.4g} Hz); name "
+                f"the column {name} (or --columns {name}=NAME)"
             )
         if 1.0 / dt > MAX_RATE_HZ:
             raise SampleTimeError(
@@ -414,7 +511,14 @@ class RecordingStream:
             ok = np.isfinite(first.columns[name])
             fill = float(ok.mean())
             if 0.0 < fill < SLOW_STREAM_FILL and ok.sum() >= 3:
-                spacing = float(np.median(np.diff(t[ok])))
+                d = np.diff(t[ok])
+                spacing = float(np.median(d))
+                near = max((1.0 + JITTER_FRACTION) * self.dt_s, SLOW_STREAM_SPREAD * spacing)
+                steady = float(np.mean(np.abs(d - spacing) <= near))
+                if spacing < SLOW_STREAM_MIN_PERIODS * self.dt_s:
+                    continue  # dropouts: each empty cell marks its input invalid
+                if steady < SLOW_STREAM_STEADY_SHARE:
+                    continue  # irregular: dropouts, not a slower stream
                 self._slow[name] = spacing
                 self.stats.slow_columns[name] = 1.0 / spacing
 
@@ -479,7 +583,32 @@ class RecordingStream:
             held, self._held = self._held, None
             yield held
 
+    def _negative_time(self, block: Block, i: int) -> None:
+        assert self.time_column is not None
+        raw = float(block.columns[self.time_column][i])
+        shift = -raw * _TIME_SCALES[self.time_column]
+        raise SampleTimeError(
+            f"{self.path}:{block.first_line + i}: {self.time_column} is {raw:g}, before 0 (a "
+            "trigger-aligned export?): the estimates' times start at 0: give --start 0 to "
+            f"estimate from the trigger on, or shift the times by +{shift:g} s"
+        )
+
+    def _check_filled(self) -> None:
+        """Refuse an input column that was empty in every row read."""
+        if self._empty and self.stats.rows:
+            raise ShapeError(
+                f"{self.path}: column {self._their(self._empty[0])} is empty in every row"
+                + (" of --start/--end" if self.options.start_s or self.options.end_s else "")
+                + ": fill it, or leave the column out"
+                + (" (GRF without shear)" if self._empty[0] in (*_CELL_SHEAR, *_TOTAL_SHEAR) else "")
+            )
+
     def __iter__(self) -> Iterator[StreamBlock]:
+        for out in self._iter_blocks():
+            yield out
+        self._check_filled()
+
+    def _iter_blocks(self) -> Iterator[StreamBlock]:
         start, end = self.options.start_s, self.options.end_s
         for block in self._rows():
             if block.rows == 0:
@@ -510,6 +639,10 @@ class RecordingStream:
                 if self.stats.rows == 0 and self._k_last < 0:
                     self._t_first = float(t[0]) if t is not None else float(tt[keep][0])
                     self.t0_us = round(self._t_first * 1e6)
+                    if self._t_first < 0:
+                        self._negative_time(block, 0)
+            if self._empty:
+                self._empty = [n for n in self._empty if not np.isfinite(cols[n]).any()]
             self.stats.rows += block.rows
             if t is not None:
                 self._interpolate(t, cols)
