@@ -130,12 +130,21 @@ def _two_times(c: dict) -> None:
             _total_shear_beside_cells,
             ("'shear_force_n'", "normal_force_n + cop_m", "toe_shear_n and heel_shear_n"),
         ),
-        (_both_insole_forms, ("'normal_force_n'", "toe_normal_n + heel_normal_n", "one insole form")),
+        (
+            _both_insole_forms,
+            ("'normal_force_n'", "toe_normal_n + heel_normal_n", "one insole form"),
+        ),
         (_cop_without_total, ("'cop_m'", "normal_force_n + cop_m")),
         (_rad_and_deg, ("'ankle_angle_deg'", "'ankle_angle_rad'", "one of them")),
         (_two_times, ("'time_ms'", "'time_s'", "one of them")),
     ],
-    ids=["shear-total-beside-cells", "both-insole-forms", "cop-without-total", "rad-and-deg", "two-times"],
+    ids=[
+        "shear-total-beside-cells",
+        "both-insole-forms",
+        "cop-without-total",
+        "rad-and-deg",
+        "two-times",
+    ],
 )
 def test_an_input_column_the_form_does_not_use_is_an_error(
     recorded: dict, tmp_path: Path, capsys: pytest.CaptureFixture[str], change: object, parts: tuple
@@ -237,7 +246,9 @@ def _text(cols: dict[str, np.ndarray], sep: str, decimal: str = ".") -> str:
 
 
 @pytest.mark.parametrize(
-    ("sep", "decimal"), [(";", "."), (";", ","), ("\t", "."), ("\t", ",")], ids=["semicolon", "semicolon-decimal-comma", "tab", "tab-decimal-comma"]
+    ("sep", "decimal"),
+    [(";", "."), (";", ","), ("\t", "."), ("\t", ",")],
+    ids=["semicolon", "semicolon-decimal-comma", "tab", "tab-decimal-comma"],
 )
 def test_semicolon_and_tab_files_with_either_decimal_mark_are_read(
     recorded: dict, tmp_path: Path, capsys: pytest.CaptureFixture[str], sep: str, decimal: str

@@ -219,7 +219,7 @@ pub fn write_csv<'py>(
 /// int or None
 ///     The 1-based number of the first line that has another count, or None.
 #[pyfunction]
-#[pyo3(signature = (path, want, separator = b','))]
+#[pyo3(signature = (path, want, separator = 44))] // b','
 pub fn csv_bad_field_count(
     py: Python<'_>,
     path: std::path::PathBuf,

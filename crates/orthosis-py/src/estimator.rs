@@ -7,9 +7,7 @@ use orthosis_estimator::ranges::{
     self, Cause, Continuity, Discontinuity, OutOfRange, QuietLoad, QuietWindows,
     MAX_JOINT_SPEED_RAD_S,
 };
-use orthosis_estimator::{
-    Estimates, Estimator, EstimatorConfig, InputValidity, Labelled, Sample,
-};
+use orthosis_estimator::{Estimates, Estimator, EstimatorConfig, InputValidity, Labelled, Sample};
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyDictMethods};
 

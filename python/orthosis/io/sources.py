@@ -111,7 +111,7 @@ class Dialect:
     encoding: str = "utf-8-sig"
 
     def describe(self) -> str:
-        """The separator as a message shows it."""
+        """Return the separator as a message shows it."""
         return "tab" if self.separator == "\t" else repr(self.separator)
 
 
@@ -264,12 +264,16 @@ def csv_source(path: Path, *, block_rows: int = BLOCK_ROWS) -> Source:
     fields_checked()
 
     schema = {n: pl.Float64 for n in names}
-    kwargs: dict[str, object] = {}
-    if dialect.separator != ",":
-        kwargs = {"separator": dialect.separator, "decimal_comma": dialect.decimal_comma}
 
     def parse(data: bytes) -> dict[str, NDArray[np.float64]]:
-        df = pl.read_csv(data, has_header=False, schema=schema, encoding="utf8-lossy", **kwargs)
+        df = pl.read_csv(
+            data,
+            has_header=False,
+            schema=schema,
+            encoding="utf8-lossy",
+            separator=dialect.separator,
+            decimal_comma=dialect.decimal_comma,
+        )
         return {n: df.get_column(n).to_numpy().astype(np.float64, copy=False) for n in names}
 
     def chunks() -> Iterator[dict[str, NDArray[np.float64]]]:

@@ -13,9 +13,9 @@ Columns
     has one form: one time column, each angle in rad or deg, the insole as cells or as a total
     (its shear in the same form); a column of ours that the chosen form does not use (say
     ``shear_force_n`` beside ``toe_normal_n``) is an error, not dropped; so is an input column
-    empty in every row. A total force and CoP are split onto the two cells of the foot geometry (``FootParams``
-    ``toe``, ``heel``): ``F_toe = F (s + heel) / (toe + heel)``, ``F_heel = F (toe - s) /
-    (toe + heel)``, the shear in the same shares; the two forms give the same GRF torque.
+    empty in every row. A total force and CoP are split onto the two cells of the foot geometry
+    (``FootParams`` ``toe``, ``heel``): ``F_toe = F (s + heel) / (toe + heel)``, ``F_heel = F (toe
+    - s) / (toe + heel)``, the shear in the same shares; the two forms give the same GRF torque.
 
 The rate
     The sample period ``dt`` comes from the first block's timestamps (up to 131,072 rows; any
@@ -292,7 +292,7 @@ class RecordingStream:
                 )
 
     def _their(self, ours: str) -> str:
-        """A column as messages name it: ours, and the file's name if mapped."""
+        """Return a column's name for messages: ours, and the file's if mapped."""
         theirs = next((t for t, o in self.options.columns.items() if o == ours), None)
         return f"{ours!r} (the file's {theirs!r})" if theirs else repr(ours)
 
@@ -600,12 +600,15 @@ class RecordingStream:
                 f"{self.path}: column {self._their(self._empty[0])} is empty in every row"
                 + (" of --start/--end" if self.options.start_s or self.options.end_s else "")
                 + ": fill it, or leave the column out"
-                + (" (GRF without shear)" if self._empty[0] in (*_CELL_SHEAR, *_TOTAL_SHEAR) else "")
+                + (
+                    " (GRF without shear)"
+                    if self._empty[0] in (*_CELL_SHEAR, *_TOTAL_SHEAR)
+                    else ""
+                )
             )
 
     def __iter__(self) -> Iterator[StreamBlock]:
-        for out in self._iter_blocks():
-            yield out
+        yield from self._iter_blocks()
         self._check_filled()
 
     def _iter_blocks(self) -> Iterator[StreamBlock]:
