@@ -595,17 +595,18 @@ class RecordingStream:
 
     def _check_filled(self) -> None:
         """Refuse an input column that was empty in every row read."""
-        if self._empty and self.stats.rows:
-            raise ShapeError(
-                f"{self.path}: column {self._their(self._empty[0])} is empty in every row"
-                + (" of --start/--end" if self.options.start_s or self.options.end_s else "")
-                + ": fill it, or leave the column out"
-                + (
-                    " (GRF without shear)"
-                    if self._empty[0] in (*_CELL_SHEAR, *_TOTAL_SHEAR)
-                    else ""
-                )
-            )
+        if not (self._empty and self.stats.rows):
+            return
+        name = self._empty[0]
+        window = " of --start/--end" if self.options.start_s or self.options.end_s else ""
+        fix = (
+            "fill it, or leave the shear columns out (GRF without shear)"
+            if name in (*_CELL_SHEAR, *_TOTAL_SHEAR)
+            else "the estimators need it: fill it, or map the right column with --columns"
+        )
+        raise ShapeError(
+            f"{self.path}: column {self._their(name)} is empty in every row{window}: {fix}"
+        )
 
     def __iter__(self) -> Iterator[StreamBlock]:
         yield from self._iter_blocks()
