@@ -20,7 +20,9 @@ use crate::Vector2;
 /// How far a sample interval may stray from `dt` in [`Estimator::try_step`], as a fraction of
 /// `dt`: an interval in `(dt (1 - f), dt (1 + f)]` is one step with jitter; anything shorter or
 /// longer is refused (a lost sample is stepped with its inputs flagged invalid, not skipped).
-pub const STEP_JITTER_FRACTION: f64 = 0.5;
+/// The recordings' tolerance, [`crate::ranges::TIME_JITTER_FRACTION`] (one number for the core's
+/// step, the binding's `run(time_s=...)` and `orthosis estimate`).
+pub const STEP_JITTER_FRACTION: f64 = crate::ranges::TIME_JITTER_FRACTION;
 
 /// Why [`Estimator::try_step`] refused a sample: its time does not follow the previous one.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

@@ -1,4 +1,4 @@
-//! `Estimator::try_step`: the sample time must follow the previous one by dt (+-50 %).
+//! `Estimator::try_step`: the sample time must follow the previous one by dt (+-45 %, `TIME_JITTER_FRACTION`).
 
 use orthosis_estimator::grf::InsoleForces;
 use orthosis_estimator::{
@@ -32,7 +32,7 @@ fn jitter_within_the_tolerance_is_accepted_at_a_fractional_rate() {
         let t = (k as f64 * 976.5625).round() as u64;
         assert!(est.try_step(&sample(t)).is_ok(), "k = {k}");
     }
-    assert_eq!(STEP_JITTER_FRACTION, 0.5);
+    assert_eq!(STEP_JITTER_FRACTION, 0.45);
 }
 
 #[test]

@@ -421,8 +421,9 @@ impl PyEstimator {
     }
 
     /// One cycle: angles (rad), insole forces (N), validity flags; returns `Estimates`.
-    /// `time_us` must follow the previous sample's by `dt` +- 50 % (`SampleTimeError` otherwise:
-    /// a lost sample is stepped with its flags False, a new recording starts after `reset()`);
+    /// `time_us` must follow the previous sample's by `dt` +- 45 %
+    /// (`INPUT_RANGES["jitter_fraction"]`; `SampleTimeError` otherwise: a lost sample is stepped
+    /// with its flags False, a new recording starts after `reset()`);
     /// the rate is the configuration's `dt`. A valid input outside its physical range (an angle
     /// in degrees, a force not in N) raises `PlausibilityError`; an angle that jumps further than
     /// a joint can move since the last valid sample is stepped flagged invalid (a spike), and
