@@ -91,11 +91,10 @@ def _configure_run(p: argparse.ArgumentParser) -> None:
         help="log every frame the node received and sent (.blf, .asc or .log) with FILE.json",
     )
     app.add_json(p, "print the JSON summary instead of tables")
-    app.add_path(
+    app.add_out_dir(
         p,
-        "--out",
-        metavar="DIR",
-        help="write the figure (hil-SCENARIO.png/.svg) and hil-SCENARIO.json here",
+        help="write the figure (hil-SCENARIO.png/.svg) and hil-SCENARIO.json here (a "
+        "directory, so not -)",
     )
     p.add_argument(
         "--fault", action="append", default=[], metavar="SPEC", help="inject a fault (below)"

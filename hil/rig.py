@@ -435,10 +435,14 @@ def _run_paced(
 ) -> bool:
     dt_us = clock.dt_us
     failure: list[BaseException] = []
+    # Set when the plant's loop ends early (Ctrl-C, an error): the node stops at its next cycle,
+    # before the caller shuts the buses down under it (each of its sends and receives would
+    # otherwise log "Cannot operate on a closed bus" after the one line of the interruption).
+    stop = threading.Event()
 
     def node_loop() -> None:
         try:
-            node.run(cycles=n_cycles, realtime=realtime)
+            node.run(cycles=n_cycles, stop=stop, realtime=realtime)
         except BaseException as exc:  # reported in the caller's thread
             failure.append(exc)
 
@@ -478,6 +482,11 @@ def _run_paced(
             if progress is not None and ((n + 1) % PROGRESS_EVERY == 0 or n + 1 == n_cycles):
                 progress(n + 1, n_cycles)
         thread.join(timeout=5.0)
+    except BaseException:
+        stop.set()
+        if thread.is_alive():
+            thread.join(timeout=5.0)
+        raise
     finally:
         sys.setswitchinterval(old_interval)
         if gc_was_enabled:

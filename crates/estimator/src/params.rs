@@ -2,6 +2,7 @@
 
 use core::fmt;
 
+use crate::ranges::{ANKLE_ANGLE_RAD, KNEE_FLEXION_RAD};
 use crate::settings::{Field, Rule, Settings};
 
 /// Why a parameter set was rejected.
@@ -142,18 +143,25 @@ impl Settings for BodyValues {
             Positive,
             &mut self.g,
         ));
-        let p1 = "Seated shank angle phi1,0 (rad).";
+        let p1 = "Seated shank angle phi1,0 (rad): within the ankle angle's physical range \
+                  (INPUT_RANGES), off the horizontal (sin phi1,0 >= 0.1).";
         visit(f("phi1_0", p1, Rule::Finite, &mut self.phi1_0));
-        let p2 = "Seated thigh angle phi2,0 (rad).";
+        let p2 = "Seated thigh angle phi2,0 (rad): within +-pi/2, with the knee flexion \
+                  phi1,0 - phi2,0 within its physical range (INPUT_RANGES).";
         visit(f("phi2_0", p2, Rule::Finite, &mut self.phi2_0));
     }
 
     fn check(&self) -> Result<(), ParamError> {
-        // The seat model (19) needs cot(phi1,0): the seated shank must not lie flat.
-        if libm::sin(self.phi1_0) < 0.1 {
+        // The seated pose is a pose of the leg: the ankle angle within the ankle's physical range
+        // and the knee flexion within the knee's, the inputs' ranges of `ranges` (one table for
+        // the samples and the pose); an angle a full turn away is another number, not a pose.
+        // The seat model (19) needs cot(phi1,0): the seated shank must not lie flat either.
+        if !ANKLE_ANGLE_RAD.contains(self.phi1_0) || libm::sin(self.phi1_0) < 0.1 {
             return Err(ParamError::OutOfRange("phi1_0"));
         }
-        if libm::fabs(self.phi2_0) > core::f64::consts::FRAC_PI_2 {
+        if libm::fabs(self.phi2_0) > core::f64::consts::FRAC_PI_2
+            || !KNEE_FLEXION_RAD.contains(self.phi1_0 - self.phi2_0)
+        {
             return Err(ParamError::OutOfRange("phi2_0"));
         }
         Ok(())
@@ -255,5 +263,39 @@ mod tests {
             ..BodyParams::REFERENCE
         };
         assert_eq!(BodyParams::new(flat), Err(ParamError::OutOfRange("phi1_0")));
+    }
+
+    #[test]
+    fn the_seated_pose_is_within_the_joints_ranges() {
+        let pose = |phi1_0: f64, phi2_0: f64| {
+            BodyParams::new(BodyValues {
+                phi1_0,
+                phi2_0,
+                ..BodyParams::REFERENCE
+            })
+        };
+        // 400 deg is 40 deg a turn further on: sin() alone accepted it, the ankle's range does not
+        assert_eq!(
+            pose(400.0 * DEG, 5.0 * DEG),
+            Err(ParamError::OutOfRange("phi1_0"))
+        );
+        assert_eq!(
+            pose(-400.0 * DEG, 5.0 * DEG),
+            Err(ParamError::OutOfRange("phi1_0"))
+        );
+        assert!(pose(40.0 * DEG, 5.0 * DEG).is_ok());
+        // the knee flexion phi1_0 - phi2_0 beyond the knee's range (2.9 rad, 166 deg)
+        let too_flexed = 100.0 * DEG - (KNEE_FLEXION_RAD.hi + 0.01);
+        assert!(too_flexed.abs() < core::f64::consts::FRAC_PI_2);
+        assert_eq!(
+            pose(100.0 * DEG, too_flexed),
+            Err(ParamError::OutOfRange("phi2_0"))
+        );
+        let hyper = 30.0 * DEG - (KNEE_FLEXION_RAD.lo - 0.01);
+        assert!(hyper < core::f64::consts::FRAC_PI_2);
+        assert_eq!(
+            pose(30.0 * DEG, hyper),
+            Err(ParamError::OutOfRange("phi2_0"))
+        );
     }
 }

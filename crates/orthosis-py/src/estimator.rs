@@ -118,6 +118,9 @@ pub struct PyEstimator {
     steps: u64,
     /// The last `time_s` given to `run()` (its interval to the next call's first is checked).
     last_time_s: Option<f64>,
+    /// `step()`'s quiet-load windows, across calls (cleared by `reset()` and by a `run()`, whose
+    /// batch has windows of its own from its row 0).
+    quiet: QuietWindows,
 }
 
 /// Largest time (us) a sample may have: the output's `time_us` is int64.
@@ -180,8 +183,8 @@ fn at_row(py: Python<'_>, err: PyErr, row: usize, detail: Option<&str>) -> PyErr
     err
 }
 
-/// The message of a quiet window whose load is implausible.
-fn quiet_message(q: &QuietLoad, weight_n: f64) -> String {
+/// The message of a quiet window whose load is implausible; `where_` names the window's samples.
+fn quiet_message(where_: &str, q: &QuietLoad, weight_n: f64) -> String {
     let cause = match (q.low, q.posture) {
         (true, ranges::Posture::Sitting) => {
             "the forces look like kg (multiply by 9.81), or the foot is off the ground"
@@ -190,11 +193,9 @@ fn quiet_message(q: &QuietLoad, weight_n: f64) -> String {
         (false, _) => "the body mass is too low for these forces, or they are not in N",
     };
     format!(
-        "run(): rows {}-{}: toe_normal_n + heel_normal_n: {} still, the insole carries {:.1} N, \
+        "{where_}: toe_normal_n + heel_normal_n: {} still, the insole carries {:.1} N, \
          {:.0} % of the leg's share of the body weight ({weight_n:.0} N, from the configuration's \
          body and foot): {cause}",
-        q.first,
-        q.last,
         q.posture.label(),
         q.load_n,
         100.0 * q.fraction
@@ -298,13 +299,19 @@ impl PyEstimator {
         {
             // interval k ends at row k + offset - 1 of this call (row 0: from the previous call)
             let row = k + offset;
+            // The data's rate is dt (checked above): this interval alone is off it.
             let what = if intervals[k] <= 0.0 {
                 "time must increase".to_string()
-            } else {
+            } else if intervals[k] > dt * (1.0 + f) {
+                let missing = (intervals[k] / dt).round() - 1.0;
                 format!(
-                    "a lost sample is a row flagged invalid (valid=...); {}",
-                    fix(1.0 / med)
+                    "a gap in the times, about {} missing samples: give every sample instant a \
+                     row, the lost ones flagged invalid (valid=...), or run the parts separately \
+                     with reset() between them",
+                    g6(if missing > 1.0 { missing } else { 1.0 })
                 )
+            } else {
+                "closer than the rate allows (a duplicated or an extra row?)".to_string()
             };
             let from = if row == 0 {
                 "the previous call's last time".to_string()
@@ -319,6 +326,21 @@ impl PyEstimator {
             )));
         }
         Ok(())
+    }
+}
+
+/// `run(time_s=...)`'s first time (s, finite) as the grid's origin (us): `ParameterError` outside
+/// 0..=int64 max, as for `t0_us`.
+fn time_s_us(first_s: f64) -> PyResult<u64> {
+    let us = (first_s * 1e6).round();
+    if us >= 0.0 && us <= MAX_TIME_US as f64 {
+        Ok(us as u64)
+    } else {
+        Err(ParameterError::new_err(format!(
+            "run(): time_s[0] is {} s: without t0_us it is the first sample's time, which must \
+             be within 0..=2**63-1 us (shift the times, or give t0_us)",
+            g6(first_s)
+        )))
     }
 }
 
@@ -363,6 +385,7 @@ impl PyEstimator {
             continuity: Continuity::NEW,
             steps: 0,
             last_time_s: None,
+            quiet: QuietWindows::new(cfg.dt, ranges::leg_weight_n(&cfg.body, &cfg.foot)),
         })
     }
 
@@ -381,13 +404,15 @@ impl PyEstimator {
     }
 
     /// Back to the state before the first sample (the next `run()` starts its time at `t0_us`,
-    /// and its angles need not continue the previous samples').
+    /// or at its first `time_s`, and its angles need not continue the previous samples'; the
+    /// quiet-load windows of `step()` start again).
     fn reset(&mut self) {
         self.inner.reset();
         self.grid = None;
         self.continuity = Continuity::NEW;
         self.steps = 0;
         self.last_time_s = None;
+        self.quiet = QuietWindows::new(self.cfg.dt, self.leg_weight_n());
     }
 
     /// Samples stepped since the start or the last `reset()`.
@@ -426,7 +451,10 @@ impl PyEstimator {
     /// `time_us` must follow the previous sample's by `dt` +- 50 % (`SampleTimeError` otherwise:
     /// a lost sample is stepped with its flags False, a new recording starts after `reset()`);
     /// the rate is the configuration's `dt`. A valid input outside its physical range (an angle
-    /// in degrees, a force not in N) raises `PlausibilityError`; an angle that jumps further than
+    /// in degrees, a force not in N) raises `PlausibilityError`, and so does the sample that
+    /// closes a quiet stance or seat whose insole load is not the leg's share of the body weight
+    /// (forces in kg), as in `run()`: 0.25 s windows of consecutive steps from the start or
+    /// `reset()` (`INPUT_RANGES`); an angle that jumps further than
     /// a joint can move since the last valid sample is stepped flagged invalid (a spike), and
     /// raises `PlausibilityError` when the following samples continue it (not a continuation:
     /// `reset()` between recordings). A refused sample leaves the state unchanged.
@@ -454,7 +482,8 @@ impl PyEstimator {
             toe_shear,
             heel_shear,
         ];
-        let mut ok = [ankle_valid, knee_valid, insole_valid];
+        let given = [ankle_valid, knee_valid, insole_valid];
+        let mut ok = given;
         self.inner.check_time(time_us).map_err(py_err)?;
         let limit = ranges::force_limit_n(Some(self.leg_weight_n()));
         let at = format!("step(time_us={time_us})");
@@ -474,11 +503,19 @@ impl PyEstimator {
             ok[0] = false;
             ok[1] = false;
         }
+        // The quiet-load windows run over consecutive steps (the flags as given, as in run()).
+        let mut quiet = self.quiet;
+        if let Some(q) = quiet.push(&row, given) {
+            let samples = format!("{at}: the {} samples up to it", q.last - q.first + 1);
+            let msg = quiet_message(&samples, &q, self.leg_weight_n());
+            return Err(PlausibilityError::new_err(msg));
+        }
         let e = self
             .inner
             .try_step(&sample(time_us, row, ok))
             .map_err(py_err)?;
         self.continuity = continuity;
+        self.quiet = quiet;
         self.steps += 1;
         self.grid = None;
         self.last_time_s = None;
@@ -491,10 +528,13 @@ impl PyEstimator {
     /// the data: `EstimatorConfig(dt=...)` (s, 1 ms by default, any positive rate); give the
     /// rows' times as `time_s` (N,) (s) to have them checked against it: the data's rate must
     /// be the configuration's and every interval dt +- 50 % (`SampleTimeError` otherwise; lost
-    /// samples are rows flagged invalid); the output times stay on the grid. Continues from the
-    /// current state: without `t0_us` the time continues the previous call's (0 on a fresh or
-    /// reset estimator); a `t0_us` that does not follow the previous sample by dt raises
-    /// `SampleTimeError` (call `reset()` first to start a new recording).
+    /// samples are rows flagged invalid, a gap is named as one); the output times stay on the
+    /// grid. Continues from the current state: without `t0_us` the time continues the previous
+    /// call's (on a fresh or reset estimator it starts at the first `time_s`, or at 0 without
+    /// them; given times that do not continue the previous samples raise `SampleTimeError`);
+    /// a `t0_us` that does not follow the previous sample by dt raises `SampleTimeError` (call
+    /// `reset()` first to start a new recording); with both, `t0_us` places the grid and
+    /// `time_s` is checked. An empty batch (N = 0) returns empty arrays and changes nothing.
     /// Implausible input raises `PlausibilityError` naming the row, the column and the likely
     /// cause, and steps nothing: a valid input outside its physical range (angles in degrees,
     /// forces not in N), a quiet stance or seat whose insole load is not the leg's share of the
@@ -557,7 +597,27 @@ impl PyEstimator {
             let t: Vec<f64> = t.as_array().iter().copied().collect();
             self.check_times(&t)?;
         }
-        let (origin, k0) = match (t0_us, self.grid, self.inner.previous_time_us()) {
+        // Without t0_us, the first of the given times places the grid: it starts a fresh (or
+        // reset) estimator's time, and must continue the previous samples' otherwise.
+        let from_times = match (t0_us, time_s.as_ref()) {
+            (None, Some(t)) => t
+                .as_array()
+                .iter()
+                .next()
+                .map(|&first| time_s_us(first))
+                .transpose()?,
+            _ => None,
+        };
+        let previous = self.inner.previous_time_us();
+        if let (Some(t), Some(previous), None) = (from_times, previous, self.last_time_s) {
+            self.inner.check_time(t).map_err(|e| {
+                SampleTimeError::new_err(format!(
+                    "run(): time_s[0] ({t} us) does not continue the previous samples (the last \
+                     at {previous} us): {e}; call reset() to start a new recording"
+                ))
+            })?;
+        }
+        let (origin, k0) = match (t0_us, self.grid, previous) {
             (Some(t), _, previous) => {
                 if let Some(previous) = previous {
                     self.inner.check_time(t).map_err(|e| {
@@ -571,7 +631,7 @@ impl PyEstimator {
             }
             (None, Some(grid), _) => grid,
             (None, None, Some(previous)) => (grid_time(previous, 1, dt_us), 0),
-            (None, None, None) => (0, 0),
+            (None, None, None) => (from_times.unwrap_or(0), 0),
         };
         if n > 0 && grid_time(origin, k0 + n as u64 - 1, dt_us) > MAX_TIME_US {
             return Err(ParameterError::new_err(format!(
@@ -628,7 +688,8 @@ impl PyEstimator {
                 }
             }
             if let Some(q) = quiet.push(&row, ok) {
-                let err = PlausibilityError::new_err(quiet_message(&q, weight));
+                let rows = format!("run(): rows {}-{}", q.first, q.last);
+                let err = PlausibilityError::new_err(quiet_message(&rows, &q, weight));
                 return Err(at_row(py, err, q.first, None));
             }
         }
@@ -686,10 +747,15 @@ impl PyEstimator {
                 }
             }
         });
-        self.grid = Some((origin, k0 + n as u64));
-        self.steps += n as u64;
-        if let Some(t) = &time_s {
-            self.last_time_s = t.as_array().iter().last().copied().or(self.last_time_s);
+        // An empty batch returns empty arrays and leaves the state as it was.
+        if n > 0 {
+            self.grid = Some((origin, k0 + n as u64));
+            self.steps += n as u64;
+            if let Some(t) = &time_s {
+                self.last_time_s = t.as_array().iter().last().copied().or(self.last_time_s);
+            }
+            // step()'s windows start after the batch (whose windows were its own).
+            self.quiet = QuietWindows::new(self.cfg.dt, weight);
         }
         let d = PyDict::new(py);
         d.set_item("time_us", PyArray1::from_owned_array(py, time))?;

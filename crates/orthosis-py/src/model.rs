@@ -242,7 +242,13 @@ impl PyModel {
         Ok(self.0.energy(&vec2("q", q)?, &vec2("qd", qd)?))
     }
 
-    fn __repr__(&self) -> String {
-        format!("Model(seat={:?})", self.0.seat().kind().label())
+    /// `Model(seat='...', seat_coefficients=(c_v, c_h, h_SO), body=BodyParams(...))`.
+    fn __repr__(&self, py: Python<'_>) -> PyResult<String> {
+        let (c_v, c_h, h_so) = self.0.seat().coefficients();
+        let body = crate::settings::repr::<PyBodyParams>(py, *self.0.body().values())?;
+        Ok(format!(
+            "Model(seat='{}', seat_coefficients=({c_v:?}, {c_h:?}, {h_so:?}), body={body})",
+            self.0.seat().kind().label()
+        ))
     }
 }

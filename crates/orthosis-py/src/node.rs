@@ -392,4 +392,26 @@ impl PyNodeCore {
     fn fault(&self) -> &'static str {
         self.inner.supervisor().fault().label()
     }
+
+    /// The key settings (dt, the assist law, the hard limit, the delay horizon) and the state:
+    /// supervisor state and fault, samples stepped and lost, the next sample to step.
+    fn __repr__(&self) -> String {
+        let c = self.inner.config();
+        let n = self.inner.sample_counts();
+        format!(
+            "NodeCore(dt={:?}, assist_ratio={:?}, source='{}', hard_limit_nm={:?}, \
+             delay_horizon_cycles={}, state='{}', fault='{}', samples_stepped={}, \
+             samples_lost={}, next_sample={})",
+            c.estimator.dt,
+            c.assist_ratio,
+            c.source.label(),
+            c.shaping.hard_limit_nm,
+            c.delay_horizon_cycles,
+            self.inner.supervisor().state().label(),
+            self.inner.supervisor().fault().label(),
+            n.stepped,
+            n.lost,
+            self.inner.next_sample()
+        )
+    }
 }

@@ -25,6 +25,16 @@ impl PySvf {
         Svf::new(cutoff_hz, dt).map(Self).map_err(py_err)
     }
 
+    /// `Svf(cutoff_hz=..., dt=...)`, with the settling window it gives (samples).
+    fn __repr__(&self) -> String {
+        format!(
+            "Svf(cutoff_hz={:?}, dt={:?}, settle_samples={})",
+            self.0.cutoff_hz(),
+            self.0.dt(),
+            self.0.settle_samples()
+        )
+    }
+
     /// Filters the 1-D signal `x` from rest at its first sample; returns (N, 3): the filtered
     /// signal and its first and second derivatives (units of x per s, per s^2).
     fn run<'py>(

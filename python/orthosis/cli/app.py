@@ -5,6 +5,18 @@ A command line is a :class:`CommandLine`: a program name, a description and an e
 one argparse sub-parser per entry, adds the global options, sets up logging and turns the errors of
 the user's input into a one-line message and exit status :data:`EXIT_USAGE`.
 
+Every way a command line ends, in one place (:meth:`CommandLine.main`):
+
+* an argument the parser refuses (a bad value, a missing one, an unknown option): one line on
+  stderr, ``PROG CMD: error: MESSAGE (PROG CMD --help)``, exit status :data:`EXIT_USAGE` (2),
+  without the usage block (:class:`ArgumentParser`);
+* an error in the user's input found later (an :class:`orthosis.OrthosisError`, an ``OSError``):
+  ``PROG CMD: error: MESSAGE``, exit status 2;
+* Ctrl-C: ``PROG CMD: interrupted``, exit status :data:`EXIT_INTERRUPTED` (130);
+* standard output closed by its reader (``... --out - | head``): no message, exit status
+  :data:`EXIT_BROKEN_PIPE` (141, what a shell reports for a Unix tool that SIGPIPE ended), and
+  stdout is pointed at ``os.devnull`` so that nothing fails again at interpreter exit.
+
 Nothing here knows a particular command: the commands import this module, never the other way
 round, so there is no import cycle. The options several commands share (``--set``, ``--subject``,
 ``--json``, the assist law's, ...) are added by the ``add_*`` functions at the end.
@@ -13,12 +25,16 @@ round, so there is no import cycle. The options several commands share (``--set`
 from __future__ import annotations
 
 import argparse
+import errno
 import importlib
 import logging
+import os
+import select
 import sys
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import NoReturn
 
 from orthosis.errors import OrthosisError
 
@@ -26,6 +42,63 @@ from orthosis.errors import OrthosisError
 EXIT_USAGE = 2
 #: Exit status after Ctrl-C (128 + SIGINT, as a shell reports it).
 EXIT_INTERRUPTED = 130
+#: Exit status when standard output's reader has gone (128 + SIGPIPE, as a shell reports a tool
+#: that SIGPIPE ended): quietly, as ``cat``, ``grep`` and ``yes`` end in ``... | head``.
+EXIT_BROKEN_PIPE = 141
+
+
+class ArgumentParser(argparse.ArgumentParser):
+    """An argparse parser whose errors are one line: ``PROG: error: MESSAGE (PROG --help)``.
+
+    argparse prints the whole usage block before the error; the usage stays in ``--help``. The
+    sub-parsers of :meth:`CommandLine.build_parser` are of this class too (argparse gives
+    sub-parsers their parent's class), so ``PROG`` names the subcommand.
+    """
+
+    def error(self, message: str) -> NoReturn:
+        """Write the one-line error and exit with :data:`EXIT_USAGE`."""
+        text = " ".join(message.split())
+        self.exit(EXIT_USAGE, f"{self.prog}: error: {text} ({self.prog} --help)\n")
+
+
+def _stdout_reader_gone() -> bool:
+    """Whether standard output is a pipe whose reader has closed it (poll reports POLLERR)."""
+    try:
+        fd = sys.stdout.fileno()
+        poller = select.poll()
+        poller.register(fd, select.POLLOUT)
+        events = poller.poll(0)
+    except (AttributeError, OSError, ValueError):
+        return False
+    return any(ev & select.POLLERR for _, ev in events)
+
+
+def _is_broken_pipe(exc: BaseException) -> bool:
+    """Whether `exc` (or what caused it) is a write to a closed standard output.
+
+    An ``EPIPE`` errno says so; an ``OSError`` that lost its errno (the text of a native
+    writer's error) counts when stdout's reader has indeed gone.
+    """
+    seen: BaseException | None = exc
+    while seen is not None:
+        if isinstance(seen, BrokenPipeError) or getattr(seen, "errno", None) == errno.EPIPE:
+            return True
+        seen = seen.__cause__ or seen.__context__
+    return isinstance(exc, OSError) and exc.errno is None and _stdout_reader_gone()
+
+
+def _silence_stdout() -> None:
+    """Point stdout at os.devnull (the Python docs' advice after a BrokenPipeError).
+
+    The interpreter flushes stdout at exit; with the pipe closed that flush would fail again
+    and print ``Exception ignored ... BrokenPipeError``.
+    """
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        os.close(devnull)
+    except (AttributeError, OSError, ValueError):
+        pass
 
 
 class UsageError(OrthosisError, ValueError):
@@ -158,7 +231,7 @@ class CommandLine:
         argparse.ArgumentParser
             The parser.
         """
-        parser = argparse.ArgumentParser(
+        parser = ArgumentParser(
             prog=self.prog,
             description=self.description,
             formatter_class=argparse.RawDescriptionHelpFormatter,
@@ -191,7 +264,9 @@ class CommandLine:
         int
             The subcommand's exit status, or :data:`EXIT_USAGE` on an error in the user's input
             (an :class:`orthosis.OrthosisError` or an ``OSError``), reported in one line on stderr,
-            or :data:`EXIT_INTERRUPTED` after Ctrl-C (one line, no traceback).
+            :data:`EXIT_INTERRUPTED` after Ctrl-C (one line, no traceback), or
+            :data:`EXIT_BROKEN_PIPE` when stdout's reader has gone (no message). A refused
+            argument exits (``SystemExit``) with :data:`EXIT_USAGE` after one line.
         """
         args = self.build_parser().parse_args(argv)
         logging.basicConfig(
@@ -200,7 +275,12 @@ class CommandLine:
         )
         try:
             status: int = args._run(args)
+            # Inside the try: a write buffered until now fails here, not at interpreter exit.
+            sys.stdout.flush()
         except (OrthosisError, OSError) as exc:
+            if _is_broken_pipe(exc):
+                _silence_stdout()
+                return EXIT_BROKEN_PIPE
             sys.stderr.write(f"{self.prog} {args.command}: error: {exc}\n")
             return EXIT_USAGE
         except KeyboardInterrupt:
@@ -213,6 +293,29 @@ class CommandLine:
 # Each adds one option (or a group that always goes together) with the same flag, destination, type
 # and metavar wherever it appears; the commands pass their own help text where the option means
 # something different to them.
+
+
+def out_dir(text: str) -> Path:
+    """``--out DIR`` of a command that writes a directory: a path, never ``-`` (stdout).
+
+    Raises
+    ------
+    argparse.ArgumentTypeError
+        For ``-``: the parser reports it in one line, exit status 2.
+    """
+    if text == "-":
+        raise argparse.ArgumentTypeError(
+            "this command writes a directory, not a stream: give a directory "
+            "(`--out -`, standard output, is `orthosis estimate`'s)"
+        )
+    return Path(text)
+
+
+def add_out_dir(
+    p: argparse.ArgumentParser, *, help: str, default: Path | None = None
+) -> None:
+    """Add ``--out DIR`` (:func:`out_dir`: ``-`` is refused), default `default`."""
+    p.add_argument("--out", type=out_dir, default=default, metavar="DIR", help=help)
 
 
 def add_path(

@@ -8,7 +8,10 @@ inside one process, any python-can interface) and runs its 1 kHz loop on the wal
 (:class:`orthosis.node.WallClock`) as the bus's time master: at every sample instant it sends the
 SYNC (its command frame), the sensors sample on it and echo its counter (docs/design.md section
 3a). ``--sync`` instead follows the arrival phase of the input frames (for sensors that do not
-sample on the SYNC). It stops after ``--cycles`` / ``--duration`` or on Ctrl-C. The estimators'
+sample on the SYNC). It stops after ``--cycles`` / ``--duration`` or on Ctrl-C. Ctrl-C (SIGINT)
+is the operator's way to stop a node that runs until told, so it is a normal end, as for ``ping``
+or ``tcpdump``: one line on stderr (``node: stopped by Ctrl-C after N cycles``), the summary, and
+exit status 0 (the other commands, interrupted before their work is done, exit 130). The estimators'
 model comes from a scenario file's ``estimator`` section (default: the paper's Table 1 "Ref."
 body, scenario ``noise``). It says on stderr what it listens on and which frames it waits for,
 and when each input starts and stops arriving; at the end it prints a summary (cycles, deadline
@@ -156,15 +159,16 @@ def run(args: argparse.Namespace) -> int:
             keep_history=False,
         )
         names = ", ".join(sorted(watch.names[i] for i in node.input_ids))
-        sys.stderr.write(
-            f"node: interface {args.interface}, channel {args.channel}; sends the SYNC "
-            f"(KneeTorqueCommand) every {scenario.dt_s * 1e3:g} ms and waits for {names}\n"
-        )
-        watch.start()
-        try:
+        try:  # from the first line on, Ctrl-C is the operator's stop
+            sys.stderr.write(
+                f"node: interface {args.interface}, channel {args.channel}; sends the SYNC "
+                f"(KneeTorqueCommand) every {scenario.dt_s * 1e3:g} ms and waits for {names}\n"
+            )
+            watch.start()
             node.run(cycles=cycles, stop=stop, realtime=args.realtime)
         except KeyboardInterrupt:
-            log.info("interrupted after %d cycles", node.cycles_run)
+            # The operator's stop: a normal end (the module's docstring), summary and status 0.
+            sys.stderr.write(f"node: stopped by Ctrl-C after {node.cycles_run} cycles\n")
     finally:
         watch.stop()
         if frame_log is not None:
@@ -271,6 +275,8 @@ COMMAND = Command(
     "frames every millisecond, send the knee-torque command and the status heartbeat.",
     configure=configure,
     run=run,
+    epilog="It runs until --cycles or --duration, or until Ctrl-C: the operator's stop is a "
+    "normal end\n(the summary, exit status 0).",
 )
 
 

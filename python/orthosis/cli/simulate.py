@@ -68,12 +68,11 @@ def configure(p: argparse.ArgumentParser) -> None:
         help="noise, mismatch, cop-step, initial-angles, all (default), or a scenario TOML file; "
         "with --monte-carlo the default is mismatch",
     )
-    p.add_argument(
-        "--out",
-        type=Path,
+    app.add_out_dir(
+        p,
         default=Path("out"),
-        metavar="DIR",
-        help="output directory for figures and metrics.json (default: out)",
+        help="output directory for figures and metrics.json (default: out; a directory, so "
+        "not -)",
     )
     p.add_argument(
         "--json", action="store_true", help="print the metrics JSON to stdout instead of the table"
@@ -132,7 +131,9 @@ def configure(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--print-config",
         action="store_true",
-        help="print each resolved scenario as TOML (a starting point for your own file) and exit",
+        help="print the resolved scenario as TOML to stdout (a starting point for your own file) "
+        "and exit; with several scenarios (all, the default) write each as OUT/NAME.toml "
+        "instead (one TOML file holds one scenario) and list them on stderr",
     )
     from orthosis.cli.progress import add_progress  # plumbing beside app (no import cycle)
 
@@ -235,8 +236,9 @@ def run(args: argparse.Namespace) -> int:
             for sc in scenarios:
                 path = staging / f"{sc.name}.toml"
                 path.write_text(f"# scenario {sc.name} (from {sc.source})\n{sc.to_toml()}\n")
+        # stdout stays empty: `--print-config > my.toml` must not hold these lines.
         for sc in scenarios:
-            sys.stdout.write(f"wrote {args.out / f'{sc.name}.toml'}\n")
+            sys.stderr.write(f"wrote {args.out / f'{sc.name}.toml'}\n")
         return 0
     with Bars(args.progress) as bars, staged_output(args.out) as staging:
         doc, figures = _simulate(args, scenarios, staging, bars)
