@@ -39,6 +39,7 @@ __all__ = ["CLI", "EXIT_USAGE", "main", "print_tables"]
 #: Ratios of ``--assist-sweep``.
 SWEEP_RATIOS: tuple[float, ...] = (0.0, 0.25, 0.5, 1.0, 1.5, 2.0, 3.0, 5.0, 8.0)
 
+
 def _configure_run(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--scenario",

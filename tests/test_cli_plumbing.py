@@ -20,8 +20,7 @@ import pytest
 
 import orthosis
 from orthosis import _core
-from orthosis.cli import main
-from orthosis.cli import app
+from orthosis.cli import app, main
 from orthosis.cli.app import EXIT_INTERRUPTED, EXIT_USAGE
 
 #: The documented status of a closed stdout pipe (128 + SIGPIPE): `app.EXIT_BROKEN_PIPE`.
@@ -55,14 +54,17 @@ def _read_until(stream: object, marker: str, count: int = 1) -> str:
     return seen
 
 
-# --- 1. argument-parser errors: one line, exit 2 ---------------------------------------------------
+# --- 1. argument-parser errors: one line, exit 2 ---
 
 
 @pytest.mark.parametrize(
     ("argv", "prog", "message"),
     [
-        (["estimate", "--cutoff-hz", "abc"], "orthosis estimate",
-         "argument --cutoff-hz: invalid float value: 'abc'"),
+        (
+            ["estimate", "--cutoff-hz", "abc"],
+            "orthosis estimate",
+            "argument --cutoff-hz: invalid float value: 'abc'",
+        ),
         (["estimate"], "orthosis estimate", "the following arguments are required: INPUT"),
         (["simulate", "--seed", "-1"], "orthosis simulate", "argument --seed: --seed must be >= 0"),
         (["calibrate"], "orthosis calibrate", "the following arguments are required"),
@@ -112,13 +114,15 @@ def test_hil_parser_errors_are_one_line(
     assert err.endswith(f"({prog} --help)\n"), err
 
 
-# --- 2. a closed stdout pipe ends the program quietly -----------------------------------------------
+# --- 2. a closed stdout pipe ends the program quietly ---
 
 
 def _long_recording(path: Path, rows: int = 20000) -> Path:
     t = np.arange(rows) * 1e-3
-    lines = ["time_s,ankle_angle_rad,knee_flexion_rad,toe_normal_n,heel_normal_n,"
-             "toe_shear_n,heel_shear_n"]
+    lines = [
+        "time_s,ankle_angle_rad,knee_flexion_rad,toe_normal_n,heel_normal_n,"
+        "toe_shear_n,heel_shear_n"
+    ]
     lines += [f"{x:.3f},{SEATED[0]!r},{SEATED[1]!r},25.0,80.0,0.0,0.0" for x in t]
     path.write_text("\n".join(lines) + "\n")
     return path
@@ -158,7 +162,7 @@ def test_buffered_output_to_a_closed_pipe_has_no_traceback_at_exit() -> None:
     assert proc.stderr == b"", proc.stderr.decode()
 
 
-# --- 3. Ctrl-C -----------------------------------------------------------------------------------
+# --- 3. Ctrl-C ---
 
 
 def test_ctrl_c_on_a_paced_rig_prints_one_line() -> None:
@@ -202,7 +206,7 @@ def test_ctrl_c_stops_the_node_normally() -> None:
     assert out.startswith("node: ") and " cycles, " in out
 
 
-# --- 6. --out - and --print-config ------------------------------------------------------------------
+# --- 6. --out - and --print-config ---
 
 
 def test_directory_commands_refuse_out_dash(
@@ -243,7 +247,7 @@ def test_print_config_help_says_what_it_does_for_all() -> None:
     assert "with several scenarios (all, the default) write each as OUT/NAME.toml" in text
 
 
-# --- 4. reprs of the binding classes ---------------------------------------------------------------
+# --- 4. reprs of the binding classes ---
 
 
 def test_repr_grf_shows_its_values() -> None:
@@ -282,7 +286,7 @@ def test_repr_node_core_shows_its_settings_and_state() -> None:
     assert f"samples_stepped={stepped}," in repr(core) and stepped > 0
 
 
-# --- 5. the API: step()'s quiet load, run()'s empty batch and time_s ------------------------------
+# --- 5. the API: step()'s quiet load, run()'s empty batch and time_s ---
 
 
 def test_step_catches_forces_in_kg_as_run_does() -> None:
@@ -350,7 +354,7 @@ def test_a_gap_in_time_s_is_named_a_gap() -> None:
     assert "EstimatorConfig(dt=" not in msg  # dt already is the data's
 
 
-# --- 7. the seated pose within the joints' ranges -------------------------------------------------
+# --- 7. the seated pose within the joints' ranges ---
 
 
 def test_the_seated_pose_is_within_the_joints_ranges(

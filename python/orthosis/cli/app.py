@@ -311,9 +311,7 @@ def out_dir(text: str) -> Path:
     return Path(text)
 
 
-def add_out_dir(
-    p: argparse.ArgumentParser, *, help: str, default: Path | None = None
-) -> None:
+def add_out_dir(p: argparse.ArgumentParser, *, help: str, default: Path | None = None) -> None:
     """Add ``--out DIR`` (:func:`out_dir`: ``-`` is refused), default `default`."""
     p.add_argument("--out", type=out_dir, default=default, metavar="DIR", help=help)
 

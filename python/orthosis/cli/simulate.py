@@ -71,8 +71,7 @@ def configure(p: argparse.ArgumentParser) -> None:
     app.add_out_dir(
         p,
         default=Path("out"),
-        help="output directory for figures and metrics.json (default: out; a directory, so "
-        "not -)",
+        help="output directory for figures and metrics.json (default: out; a directory, so not -)",
     )
     p.add_argument(
         "--json", action="store_true", help="print the metrics JSON to stdout instead of the table"
