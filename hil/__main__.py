@@ -39,6 +39,7 @@ __all__ = ["CLI", "EXIT_USAGE", "main", "print_tables"]
 #: Ratios of ``--assist-sweep``.
 SWEEP_RATIOS: tuple[float, ...] = (0.0, 0.25, 0.5, 1.0, 1.5, 2.0, 3.0, 5.0, 8.0)
 
+
 def _configure_run(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--scenario",
@@ -91,11 +92,10 @@ def _configure_run(p: argparse.ArgumentParser) -> None:
         help="log every frame the node received and sent (.blf, .asc or .log) with FILE.json",
     )
     app.add_json(p, "print the JSON summary instead of tables")
-    app.add_path(
+    app.add_out_dir(
         p,
-        "--out",
-        metavar="DIR",
-        help="write the figure (hil-SCENARIO.png/.svg) and hil-SCENARIO.json here",
+        help="write the figure (hil-SCENARIO.png/.svg) and hil-SCENARIO.json here (a "
+        "directory, so not -)",
     )
     p.add_argument(
         "--fault", action="append", default=[], metavar="SPEC", help="inject a fault (below)"
