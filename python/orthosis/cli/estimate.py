@@ -111,6 +111,9 @@ subject: --subject FILE.toml (tables [anthropometry] body_mass_kg/height_m, [bod
 """
 
 
+#: The inputs read as CAN logs (python-can's formats), through the node core.
+CAN_LOG_SUFFIXES = (".blf", ".asc", ".log")
+
 #: The subject file's tables that ``--set`` may change (``[calibration]`` is provenance).
 SETTABLE = ("anthropometry", "body", "foot", "estimator", "svf", "observer")
 
@@ -192,6 +195,15 @@ def _print_summary(doc: dict[str, Any], stream: TextIO) -> None:
         if s["gaps"]
         else "no lost samples"
     )
+    if "frames_rejected" in s:  # a CAN log: what the node core saw, frame by frame
+        rejected = s["frames_rejected"]
+        why = ", ".join(f"{k} {n}" for k, n in rejected.items())
+        gaps = (
+            f"{s['samples_reading_lost']} samples lost a reading, {sum(rejected.values())} "
+            f"frames rejected{f' ({why})' if why else ''}"
+        )
+        if s["lost_samples"]:
+            gaps += f", {s['lost_samples']} cycles without a frame"
     stream.write(
         f"estimate: {s['input']}: {s['rows']} rows, {s['samples']} samples at "
         f"{s['rate_hz']:.6g} Hz, {gaps}\n"
@@ -254,6 +266,18 @@ def run(args: argparse.Namespace) -> int:
     if args.figure is not None:
         check_figure(args.figure)
     out = args.out
+    if out is not None:
+        from orthosis.io.output import check_out
+
+        check_out(out, args.input)
+    can_log = args.input.suffix.lower() in CAN_LOG_SUFFIXES
+    if can_log:
+        for flag, value in (("--sample-rate-hz", args.sample_rate_hz), ("--columns", args.columns)):
+            if value is not None:
+                raise UsageError(
+                    f"{flag} does not apply to a CAN log ({args.input}): its frames are decoded "
+                    "with the DBC, at the node's rate (its configuration)"
+                )
     figure: dict[str, str] = {}
 
     def finish(result: Any) -> None:
@@ -263,8 +287,7 @@ def run(args: argparse.Namespace) -> int:
 
             figure["figure"] = str(save_recording_figure(result.figure, args.figure))
 
-    suffix = args.input.suffix.lower()
-    if suffix in (".blf", ".asc") or (suffix == ".log"):
+    if can_log:
         from orthosis.io.canlog import estimate_can_log
 
         result = estimate_can_log(

@@ -29,7 +29,22 @@ from numpy.typing import NDArray
 
 from orthosis.errors import LogError
 
-__all__ = ["CycleBlock", "cycles_of_log", "estimate_can_log", "estimate_log"]
+__all__ = [
+    "CycleBlock",
+    "cycles_of_log",
+    "estimate_can_log",
+    "estimate_log",
+    "rejected_frames",
+    "sensor_frame_ids",
+]
+
+#: The verdict of a frame the node used; every other verdict is a rejection.
+ACCEPTED = "ACCEPTED"
+
+
+def rejected_frames(verdicts: dict[str, int]) -> dict[str, int]:
+    """Return the rejected frames by verdict (those with a count), from the core's counts."""
+    return {k: v for k, v in verdicts.items() if k != ACCEPTED and v}
 
 
 class CycleBlock:
@@ -40,14 +55,32 @@ class CycleBlock:
 
 
 def _messages(path: Path) -> Iterator[Any]:
+    """Yield the log's messages; a log python-can cannot read (empty, truncated, another format)
+    is a one-line LogError."""
     import can
 
-    if not Path(path).exists():
+    path = Path(path)
+    if not path.exists():
         raise LogError(f"cannot read {path}: No such file or directory")
+    if path.is_dir():
+        raise LogError(f"cannot read {path}: is a directory")
+    size = path.stat().st_size
+    if size == 0 and path.suffix.lower() == ".blf":
+        raise LogError(f"{path}: not a readable CAN log: the file is empty")
     try:
-        yield from can.LogReader(str(path))
-    except (ValueError, OSError, EOFError) as exc:
-        raise LogError(f"{path}: not a readable CAN log: {exc}") from None
+        reader = can.LogReader(str(path))
+        declared = getattr(reader, "file_size", None)  # a BLF header's size of the whole file
+        if isinstance(declared, int) and declared > size:
+            raise LogError(
+                f"{path}: not a readable CAN log: truncated ({size} of the {declared} bytes its "
+                "header declares)"
+            )
+        yield from reader
+    except LogError:
+        raise
+    except Exception as exc:  # python-can's readers raise struct, zlib, value errors...
+        detail = str(exc) or type(exc).__name__
+        raise LogError(f"{path}: not a readable CAN log: {detail}") from None
 
 
 def cycles_of_log(path: Path, dt_s: float) -> Iterator[list[tuple[int, bytes]]]:
@@ -136,6 +169,7 @@ def estimate_log(
     *,
     block_cycles: int = 65_536,
     verdicts: dict[str, int] | None = None,
+    counts: dict[str, int] | None = None,
 ) -> Iterator[CycleBlock]:
     """Estimate a CAN log through a fresh node core, cycle by cycle.
 
@@ -149,18 +183,26 @@ def estimate_log(
         Cycles per yielded block.
     verdicts : dict, optional
         Filled at the end with the core's count of each frame verdict (``OK``, ``CRC``, ...).
+    counts : dict, optional
+        Filled at the end with the core's sample counts (``stepped``, ``lost``: stepped with a
+        reading missing, ``lost_encoder``, ``lost_insole``) and ``sensor_frames``, the frames
+        in the log with one of the sensors' IDs (0: the log holds no sample of ours).
 
     Yields
     ------
     CycleBlock
         Columns ``time_s``, ``{id,grf,obs}_{ankle,knee}_nm``, ``obs_disturbance_*``, the valid
-        flags, ``sample_lost`` (no input frame in the cycle), and ``state``/``rejected`` counts.
+        flags, ``sample_lost`` (no input frame in the cycle), and ``_state`` (the supervisor's) and
+        ``_reading_lost`` (samples stepped this cycle without one of their readings), which are
+        not written.
     """
     from orthosis import _core
 
     core = _core.NodeCore(node_config)
     dt = float(node_config.estimator.dt)
     rows: dict[str, list[Any]] = {}
+    sensors = sensor_frame_ids()
+    sensor_frames = 0
 
     def flush() -> CycleBlock:
         cols: dict[str, NDArray[Any]] = {}
@@ -170,6 +212,7 @@ def estimate_log(
         return CycleBlock(cols)
 
     for n, frames in enumerate(cycles_of_log(path, dt)):
+        sensor_frames += sum(can_id in sensors for can_id, _ in frames)
         res = core.cycle(n, frames)
         e = res.estimates
         values = {
@@ -190,12 +233,24 @@ def estimate_log(
         for k, v in values.items():
             rows.setdefault(k, []).append(v)
         rows.setdefault("_state", []).append(res.state)
+        # Samples stepped in this cycle with a reading that never came (the core's "lost").
+        rows.setdefault("_reading_lost", []).append(sum(not row[1] for row in res.stepped))
         if len(rows["time_s"]) >= block_cycles:
             yield flush()
     if rows:
         yield flush()
     if verdicts is not None:
         verdicts.update(core.verdict_counts())
+    if counts is not None:
+        counts.update(core.sample_counts())
+        counts["sensor_frames"] = sensor_frames
+
+
+def sensor_frame_ids() -> frozenset[int]:
+    """Return the CAN IDs of the frames that carry a sample (the core's mapping)."""
+    from orthosis import wire
+
+    return frozenset(can_id for can_id, _ in wire.sample_frames([0.0] * 6, 0))
 
 
 def estimate_can_log(
@@ -245,18 +300,20 @@ def estimate_can_log(
     n_total = 0
     valid = np.zeros(3, dtype=np.int64)
     lost = 0
+    reading_lost = 0
     peak = dict.fromkeys(names, 0.0)
     states: dict[str, int] = {}
     fig = _Decimated()
     verdicts: dict[str, int] = {}
+    counts: dict[str, int] = {}
     span = [math.inf, math.nan]
 
     def run(writer: BlockWriter | None) -> None:
-        nonlocal n_total, lost
-        for block in estimate_log(path, node_config, verdicts=verdicts):
+        nonlocal n_total, lost, reading_lost
+        for block in estimate_log(path, node_config, verdicts=verdicts, counts=counts):
             cols = block.columns
-            for s in cols.pop("_state"):
-                states[str(s)] = states.get(str(s), 0) + 1
+            for name in cols.pop("_state"):
+                states[str(name)] = states.get(str(name), 0) + 1
             t = cols["time_s"]
             if t.size:
                 span[0] = min(span[0], float(t[0]))
@@ -267,6 +324,7 @@ def estimate_can_log(
             if end_s is not None:
                 keep &= t <= end_s
             cols = {k: v[keep] for k, v in cols.items()}
+            reading_lost += int(cols.pop("_reading_lost").sum())
             if cols["time_s"].size == 0:
                 continue
             if writer is not None:
@@ -292,13 +350,13 @@ def estimate_can_log(
 
     def result() -> EstimateResult:
         """Build the summary (raises on an empty window: inside the atomic output)."""
-        if n_total == 0:
+        if n_total == 0 or not counts.get("sensor_frames"):
             window = " ".join(
                 f"{flag} {v:g}"
                 for flag, v in (("--start", start_s), ("--end", end_s))
                 if v is not None
             )
-            if not window or not math.isfinite(span[0]):
+            if not window or not math.isfinite(span[0]) or not counts.get("sensor_frames"):
                 raise LogError(f"{path}: the log holds no sample of the orthosis's sensors")
             raise LogError(
                 f"{path}: no samples in the window {window} s (the log's samples span "
@@ -324,6 +382,8 @@ def estimate_can_log(
             "out": None if out is None else str(out),
             "node_states": states,
             "frame_verdicts": verdicts,
+            "samples_reading_lost": reading_lost,
+            "frames_rejected": rejected_frames(verdicts),
         }
         figure = fig.arrays()
         figure["gap_start_s"] = np.zeros(0)

@@ -117,6 +117,48 @@ def _cell(x: float) -> str:
     return repr(float(x)) if math.isfinite(x) else "NaN"
 
 
+def sto_header(names: list[str], rows: int, *, name: str = "orthosis") -> bytes:
+    """Return a storage file's header and column labels for ``rows`` rows of ``names``.
+
+    Parameters
+    ----------
+    names : list of str
+        Our column names; ``time_s`` becomes OpenSim's ``time``.
+    rows : int
+        The row count (``nRows``).
+    name : str
+        The header's first line.
+
+    Returns
+    -------
+    bytes
+        Everything before the first row.
+    """
+    labels = ["time" if k == "time_s" else k for k in names]
+    head = (
+        f"{name}\nversion=1\nnRows={rows}\nnColumns={len(names)}\ninDegrees=no\n"
+        "units=SI (angles in rad, torques in N m, forces in N)\nendheader\n"
+    )
+    return (head + "\t".join(labels) + "\n").encode()
+
+
+def sto_rows(columns: dict[str, NDArray[Any]]) -> bytes:
+    """Return the tab-separated rows of equal-length columns (a storage file's table).
+
+    Parameters
+    ----------
+    columns : dict of str to ndarray
+        The columns, in order.
+
+    Returns
+    -------
+    bytes
+        One line per row; a non-finite value is ``NaN``.
+    """
+    arrays = [np.asarray(v, dtype=np.float64).tolist() for v in columns.values()]
+    return "".join("\t".join(map(_cell, row)) + "\n" for row in zip(*arrays, strict=True)).encode()
+
+
 def write_sto(fh: IO[bytes], columns: dict[str, NDArray[Any]], *, name: str = "orthosis") -> None:
     """Write an OpenSim storage file (``.sto``): our column names, SI units, ``inDegrees=no``.
 
@@ -129,15 +171,6 @@ def write_sto(fh: IO[bytes], columns: dict[str, NDArray[Any]], *, name: str = "o
     name : str
         The header's first line.
     """
-    names = list(columns)
     n = len(next(iter(columns.values()))) if columns else 0
-    labels = ["time" if k == "time_s" else k for k in names]
-    head = (
-        f"{name}\nversion=1\nnRows={n}\nnColumns={len(names)}\ninDegrees=no\n"
-        "units=SI (angles in rad, torques in N m, forces in N)\nendheader\n"
-    )
-    fh.write(head.encode())
-    fh.write(("\t".join(labels) + "\n").encode())
-    arrays = [np.asarray(columns[k], dtype=np.float64) for k in names]
-    for i in range(n):
-        fh.write(("\t".join(_cell(a[i]) for a in arrays) + "\n").encode())
+    fh.write(sto_header(list(columns), n, name=name))
+    fh.write(sto_rows(columns))

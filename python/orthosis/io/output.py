@@ -8,7 +8,9 @@ nothing half-written. ``-`` writes to standard output instead.
 from __future__ import annotations
 
 import os
+import shutil
 import sys
+import tempfile
 from pathlib import Path
 from types import TracebackType
 from typing import IO, Any
@@ -16,7 +18,9 @@ from typing import IO, Any
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["AtomicOutput", "BlockWriter", "format_block"]
+from orthosis.errors import ConfigError
+
+__all__ = ["AtomicOutput", "BlockWriter", "check_out", "format_block"]
 
 #: The dtypes :func:`orthosis._core.format_csv` writes itself (others go through polars).
 _NATIVE = (np.dtype(np.float64), np.dtype(np.int8), np.dtype(np.bool_))
@@ -69,6 +73,38 @@ def _plain(name: str) -> bool:
     return bool(name) and not any(c in name for c in ',"\r\n') and name.strip() == name
 
 
+def check_out(target: Path | str, *inputs: Path) -> None:
+    """Refuse an output path before any work: a directory, an unwritable place, an input file.
+
+    Parameters
+    ----------
+    target : pathlib.Path or str
+        The ``--out`` path (``-``, standard output, is always fine).
+    *inputs : pathlib.Path
+        The files the run reads: writing over one would destroy the recording.
+    """
+    if str(target) == "-":
+        return
+    path = Path(target)
+    if path.is_dir():
+        raise ConfigError(
+            f"--out {target}: is a directory; give a file name (for example {path / 'est.csv'})"
+        )
+    for source in inputs:
+        if path.exists() and os.path.samefile(path, source):
+            raise ConfigError(
+                f"--out {target}: is the input file; writing it would overwrite the recording: "
+                "give another name"
+            )
+    parent = path.absolute().parent
+    while not parent.exists():  # AtomicOutput creates the missing folders
+        parent = parent.parent
+    if not parent.is_dir():
+        raise ConfigError(f"--out {target}: {parent} is not a directory")
+    if not os.access(parent, os.W_OK | os.X_OK):
+        raise ConfigError(f"--out {target}: cannot write in {parent} (permission denied)")
+
+
 class AtomicOutput:
     """A binary output file that appears only when complete (``-``: standard output).
 
@@ -87,8 +123,12 @@ class AtomicOutput:
     def __enter__(self) -> IO[bytes]:
         if self.stdout:
             return sys.stdout.buffer
-        self.target.parent.mkdir(parents=True, exist_ok=True)
-        self.fh = self.partial.open("wb")
+        check_out(self.target)
+        try:
+            self.target.parent.mkdir(parents=True, exist_ok=True)
+            self.fh = self.partial.open("wb")
+        except OSError as exc:
+            raise ConfigError(f"--out {self.target}: cannot write it: {exc.strerror}") from None
         return self.fh
 
     def __exit__(
@@ -101,10 +141,16 @@ class AtomicOutput:
             sys.stdout.buffer.flush()
             return
         assert self.fh is not None
-        self.fh.close()
-        if kind is None:
-            os.replace(self.partial, self.target)
-        else:
+        try:
+            self.fh.close()
+            if kind is None:
+                try:
+                    os.replace(self.partial, self.target)
+                except OSError as exc:
+                    raise ConfigError(
+                        f"--out {self.target}: cannot write it: {exc.strerror}"
+                    ) from None
+        finally:
             self.partial.unlink(missing_ok=True)
 
 
@@ -117,7 +163,9 @@ class BlockWriter:
         Where to write.
     sto : bool
         Write OpenSim's storage format (a header up to ``endheader``, tab-separated), whose row
-        count goes into the header; the rows are then buffered (``.sto`` files are small).
+        count goes into the header: the rows go to an anonymous temporary file beside ``fh``
+        (removed by the system however the run ends) as they come, and :meth:`close` writes the
+        header with the count and copies them after it, so memory does not grow with the rows.
     name : str
         The ``.sto`` header's first line.
     """
@@ -127,7 +175,9 @@ class BlockWriter:
         self.sto = sto
         self.name = name
         self.header = True
-        self._sto_blocks: list[dict[str, NDArray[Any]]] = []
+        self._sto_rows: IO[bytes] | None = None
+        self._sto_names: list[str] | None = None
+        self._sto_count = 0
 
     def write(self, columns: dict[str, NDArray[Any]]) -> None:
         """Write one block.
@@ -139,7 +189,7 @@ class BlockWriter:
             reads back to the same double.
         """
         if self.sto:
-            self._sto_blocks.append(columns)
+            self._write_sto(columns)
             return
         fd = self._fd()
         if fd is not None and _native(columns):
@@ -162,14 +212,26 @@ class BlockWriter:
                 self._fileno = None
         return self._fileno
 
+    def _write_sto(self, columns: dict[str, NDArray[Any]]) -> None:
+        from orthosis.io.opensim import sto_rows
+
+        if self._sto_rows is None:
+            name = getattr(self.fh, "name", None)
+            where = os.path.dirname(os.path.abspath(name)) if isinstance(name, str) else None
+            self._sto_rows = tempfile.TemporaryFile(dir=where)
+            self._sto_names = list(columns)
+        self._sto_rows.write(sto_rows(columns))
+        self._sto_count += len(next(iter(columns.values()))) if columns else 0
+
     def close(self) -> None:
-        """Finish the file (the ``.sto`` header and rows)."""
+        """Finish the file (the ``.sto`` header, then its rows)."""
         if not self.sto:
             return
-        from orthosis.io.opensim import write_sto
+        from orthosis.io.opensim import sto_header
 
-        cols: dict[str, NDArray[Any]] = {}
-        for block in self._sto_blocks:
-            for k, v in block.items():
-                cols[k] = np.concatenate((cols[k], v)) if k in cols else v
-        write_sto(self.fh, cols, name=self.name)
+        self.fh.write(sto_header(self._sto_names or [], self._sto_count, name=self.name))
+        if self._sto_rows is not None:
+            rows, self._sto_rows = self._sto_rows, None
+            with rows:
+                rows.seek(0)
+                shutil.copyfileobj(rows, self.fh, 1 << 20)
