@@ -310,7 +310,11 @@ def knee_metrics(
 
 
 def coverage_notes(
-    time_us: ArrayLike, reference_nm: ArrayLike, unavailable: Iterable[str] = ()
+    time_us: ArrayLike,
+    reference_nm: ArrayLike,
+    unavailable: Iterable[str] = (),
+    *,
+    dt_us: float | None = None,
 ) -> list[str]:
     """Say which metrics' windows (:data:`WINDOWS`) a record misses or covers only in part.
 
@@ -324,6 +328,10 @@ def coverage_notes(
         Metrics that came out NaN (:func:`knee_metrics` with ``partial=True``): where part of
         their window is there, the note says they are undefined on it (a constant reference has
         no lag).
+    dt_us : float, optional
+        The median sample interval of the whole record (by default that of ``time_us``; give it
+        when ``time_us`` is only the part of a record around the windows, as
+        :class:`RunningKneeMetrics` keeps).
 
     Returns
     -------
@@ -335,7 +343,8 @@ def coverage_notes(
     t = np.asarray(time_us, dtype=np.int64)
     ok = np.isfinite(np.asarray(reference_nm, dtype=np.float64))
     have = t[ok]
-    dt_us = float(np.median(np.diff(t))) if t.size > 1 else 0.0
+    if dt_us is None:
+        dt_us = float(np.median(np.diff(t))) if t.size > 1 else 0.0
     notes = []
     for what, (names, (a, b), closed, reach) in WINDOWS.items():
         metrics = ", ".join(names)
@@ -360,6 +369,128 @@ def coverage_notes(
                 f"{shown}{extra})"
             )
     return notes
+
+
+def kept_span_us(dt_us: float) -> tuple[float, float]:
+    """Return the times every windowed metric reads, with their reach and a margin of samples.
+
+    The seated, standing and lag windows (:data:`WINDOWS`, the lag's with its search range) and
+    two sample periods either side: the samples :class:`RunningKneeMetrics` keeps.
+    """
+    lo = min(a - reach for _, (a, _b), _c, reach in WINDOWS.values())
+    hi = max(b + reach for _, (_a, b), _c, reach in WINDOWS.values())
+    margin = 2.0 * dt_us + 2.0
+    return lo - margin, hi + margin
+
+
+class RunningKneeMetrics:
+    """:func:`knee_metrics` and :func:`coverage_notes` of a record given block by block.
+
+    Memory does not grow with the record: the RMS and peak errors are over the whole record,
+    kept as running sums; the windowed metrics (seated, standing, lag) read only the samples
+    within :func:`kept_span_us` of the windows, which are kept; the median sample interval
+    (for the notes) is kept as a count of each interval. :meth:`result` equals
+    ``knee_metrics(..., partial=True)`` and ``coverage_notes`` over the whole record (to the
+    rounding of the running sum of squares).
+
+    Parameters
+    ----------
+    names : sequence of str
+        The estimates' names.
+    dt_s : float
+        The sample grid's period (see :func:`grid_period_us`).
+    """
+
+    def __init__(self, names: Iterable[str], dt_s: float) -> None:
+        self.names = tuple(names)
+        self.dt_s = float(dt_s)
+        self._span = kept_span_us(1e6 * self.dt_s)
+        self._sq = dict.fromkeys(self.names, 0.0)
+        self._n = dict.fromkeys(self.names, 0)
+        self._peak = dict.fromkeys(self.names, -math.inf)
+        self._intervals: dict[int, int] = {}
+        self._last_t: int | None = None
+        self._t: list[NDArray[np.int64]] = []
+        self._ref: list[NDArray[np.float64]] = []
+        self._est: dict[str, list[NDArray[np.float64]]] = {k: [] for k in self.names}
+
+    def add(
+        self,
+        time_us: NDArray[np.int64],
+        reference_nm: NDArray[np.float64],
+        estimates_nm: dict[str, NDArray[np.float64]],
+    ) -> None:
+        """Take the next samples of the record (consecutive, on the grid).
+
+        Parameters
+        ----------
+        time_us : ndarray of int
+            Their times, ``(n,)``.
+        reference_nm : ndarray
+            The reference, NaN where a sample has none.
+        estimates_nm : dict of str to ndarray
+            Each estimate's knee torque.
+        """
+        t = np.asarray(time_us, dtype=np.int64)
+        if t.size == 0:
+            return
+        ref = np.asarray(reference_nm, dtype=np.float64)
+        full = t if self._last_t is None else np.concatenate(([self._last_t], t))
+        values, counts = np.unique(np.diff(full), return_counts=True)
+        for v, c in zip(values.tolist(), counts.tolist(), strict=True):
+            self._intervals[v] = self._intervals.get(v, 0) + c
+        self._last_t = int(t[-1])
+        with np.errstate(invalid="ignore"):
+            for key in self.names:
+                err = np.asarray(estimates_nm[key], dtype=np.float64) - ref
+                valid = err[np.isfinite(err)]
+                if valid.size:
+                    self._sq[key] += float(np.sum(valid**2))
+                    self._n[key] += int(valid.size)
+                    self._peak[key] = max(self._peak[key], float(np.max(np.abs(valid))))
+        inside = (t >= self._span[0]) & (t <= self._span[1])
+        if inside.any():
+            self._t.append(t[inside])
+            self._ref.append(ref[inside])
+            for key in self.names:
+                self._est[key].append(np.asarray(estimates_nm[key], dtype=np.float64)[inside])
+
+    def _median_interval(self) -> float:
+        total = sum(self._intervals.values())
+        if total == 0:
+            return 0.0
+        order = sorted(self._intervals.items())
+        cum = np.cumsum([c for _, c in order])
+        lo = order[int(np.searchsorted(cum, (total - 1) // 2, side="right"))][0]
+        hi = order[int(np.searchsorted(cum, total // 2, side="right"))][0]
+        return (lo + hi) / 2.0
+
+    def _kept(self) -> tuple[NDArray[np.int64], NDArray[np.float64]]:
+        t = np.concatenate(self._t) if self._t else np.zeros(0, dtype=np.int64)
+        ref = np.concatenate(self._ref) if self._ref else np.zeros(0)
+        return t, ref
+
+    def result(self) -> dict[str, TorqueMetrics]:
+        """Return each estimate's metrics, as :func:`knee_metrics` with ``partial=True``."""
+        t, ref = self._kept()
+        out = {}
+        for key in self.names:
+            est = np.concatenate(self._est[key]) if self._est[key] else np.zeros(0)
+            m = knee_metrics(t, ref, est, dt_s=self.dt_s, partial=True)
+            n = self._n[key]
+            out[key] = TorqueMetrics(
+                **{
+                    **m.to_dict(),
+                    "rmse_nm": math.sqrt(self._sq[key] / n) if n else math.nan,
+                    "peak_error_nm": self._peak[key] if n else math.nan,
+                }
+            )
+        return out
+
+    def notes(self, unavailable: Iterable[str] = ()) -> list[str]:
+        """Return :func:`coverage_notes` of the whole record."""
+        t, ref = self._kept()
+        return coverage_notes(t, ref, unavailable, dt_us=self._median_interval())
 
 
 def percentiles(values: ArrayLike) -> dict[str, float]:

@@ -4,9 +4,11 @@ Memory does not grow with the recording's length: blocks of :data:`orthosis.io.s
 rows are read (polars), estimated (the estimator continues across blocks) and written (the core's
 ``format_csv``, polars' float format), at most :data:`PIPELINE_DEPTH` blocks in flight between the
 stages; the summary keeps running sums, the figure a decimated copy of at most
-:data:`FIGURE_POINTS` points. Only the metrics against a reference torque column keep that column
-and the three knee estimates whole (32 bytes a sample), on the recording's sample grid (a lost
-sample's reference is NaN, which the metrics leave out).
+:data:`FIGURE_POINTS` points. The metrics against a reference torque column
+(:class:`orthosis.metrics.RunningKneeMetrics`) keep running sums for the whole-record RMS and peak
+errors and only the samples of their fixed windows (seated, standing, lag: up to 3 s of file
+time), on the recording's sample grid (a lost sample's reference is NaN, which the metrics leave
+out).
 
 Everything that can fail after the output file is opened (the metrics, an empty window, the
 caller's ``finish``, e.g. the figure) runs before the file is renamed into place, so a failed run
@@ -36,12 +38,17 @@ from orthosis.errors import ConfigError, PlausibilityError, ShapeError
 
 __all__ = [
     "FIGURE_POINTS",
+    "MAX_GAP_S",
     "EstimateResult",
     "check_cutoff",
     "estimate_file",
     "reuse_freed_memory",
 ]
 
+#: The longest interval between two rows (s) that is estimated as lost samples; a longer one is an
+#: error naming the line: the rows on either side are two recordings, each estimated on its own
+#: with ``--start``/``--end`` (the lost samples of a gap are stepped and written one by one).
+MAX_GAP_S = 10.0
 #: The most points the figure keeps per curve (decimated by a doubling stride).
 FIGURE_POINTS = 20_000
 #: Blocks waiting between two stages of the pipeline (bounds the memory in flight).
@@ -214,6 +221,73 @@ def check_cutoff(cutoff_hz: float, dt_s: float, path: object) -> None:
         )
 
 
+def bounded_gaps(source: Any, options: Any) -> Any:
+    """Return ``source`` whose rows are checked for a gap longer than :data:`MAX_GAP_S`.
+
+    The check reads the time column (after ``--columns``) of the rows inside ``--start/--end``
+    as the stream will, before the stream steps a gap's lost samples, and raises a
+    SampleTimeError naming the line after the gap, its length and the windows that split it.
+
+    Parameters
+    ----------
+    source : orthosis.io.sources.Source
+        The opened file.
+    options : orthosis.io.stream.StreamOptions
+        Its ``columns``, ``start_s`` and ``end_s``.
+
+    Returns
+    -------
+    orthosis.io.sources.Source
+        The same rows.
+    """
+    import dataclasses
+
+    from orthosis.errors import SampleTimeError
+    from orthosis.io.stream import _TIME_SCALES
+
+    rename = dict(options.columns)
+    ours = {rename.get(k, k): k for k in source.names}
+    column = next((n for n in _TIME_SCALES if n in ours), None)
+    if column is None:
+        return source
+    theirs, scale = ours[column], _TIME_SCALES[column]
+    start, end = options.start_s, options.end_s
+
+    def checked() -> Iterator[Any]:
+        last = math.nan
+        for block in source.blocks:
+            values = block.columns.get(theirs)
+            if values is not None and len(values):
+                t = values * scale
+                keep = np.isfinite(t)
+                if start is not None:
+                    keep &= t >= start
+                if end is not None:
+                    keep &= t <= end
+                rows = np.flatnonzero(keep)
+                if rows.size:
+                    kept = t[rows]
+                    first = math.isnan(last)
+                    full = kept if first else np.concatenate(([last], kept))
+                    d = np.diff(full)
+                    big = d > MAX_GAP_S
+                    if big.any():
+                        i = int(np.argmax(big))
+                        after = rows[i + 1] if first else rows[i]
+                        t_before = float(full[i])
+                        raise SampleTimeError(
+                            f"{source.path}:{block.first_line + after}: {column} jumps by "
+                            f"{d[i]:.6g} s after the previous row, a gap longer than the "
+                            f"{MAX_GAP_S:g} s estimated as lost samples: two recordings; "
+                            f"estimate each on its own (--end {t_before:g}, --start "
+                            f"{t_before + d[i]:g})"
+                        )
+                    last = float(kept[-1])
+            yield block
+
+    return dataclasses.replace(source, blocks=checked())
+
+
 @dataclass
 class _Decimated:
     stride: int = 1
@@ -303,7 +377,7 @@ def estimate_file(
     from orthosis.io.stream import open_stream
     from orthosis.recording import estimate_columns
 
-    stream = open_stream(open_source(path), options)
+    stream = open_stream(bounded_gaps(open_source(path), options), options)
     config = config_for(stream.dt_s, stream.has_shear, cutoff_hz)
     check_cutoff(config.cutoff_hz, stream.dt_s, path)
     est = Estimator(config)
@@ -311,9 +385,7 @@ def estimate_file(
     valid_counts = np.zeros(3, dtype=np.int64)
     peak = dict.fromkeys(names, 0.0)
     fig = _Decimated()
-    refs: list[NDArray[Any]] = []
-    knees: dict[str, list[NDArray[Any]]] = {k: [] for k in names}
-    times: list[NDArray[Any]] = []
+    running = None  # the metrics against a reference column, if the file has one
     gap_spans: list[tuple[float, float]] = []
     n_total = 0
 
@@ -345,7 +417,7 @@ def estimate_file(
                 behind.abandon()
 
     def summarize(block: Any, e: dict[str, NDArray[Any]]) -> None:
-        nonlocal n_total
+        nonlocal n_total, running
         n = block.samples.shape[0]
         n_total += n
         valid_counts[:] += e["valid"].sum(axis=0)
@@ -369,10 +441,13 @@ def estimate_file(
             for a, b in zip(edges[::2], edges[1::2], strict=True):
                 gap_spans.append((float(t_s[a]), float(t_s[b - 1])))
         if REFERENCE_COLUMN in block.extra:
-            refs.append(block.extra[REFERENCE_COLUMN])
-            times.append(e["time_us"])
-            for key in names:
-                knees[key].append(e[key][:, 1])
+            if running is None:
+                from orthosis.metrics import RunningKneeMetrics
+
+                running = RunningKneeMetrics(names, stream.dt_s)
+            running.add(
+                e["time_us"], block.extra[REFERENCE_COLUMN], {k: e[k][:, 1] for k in names}
+            )
 
     def result() -> EstimateResult:
         """Build the summary and the metrics (raises on an empty window: inside the output)."""
@@ -393,13 +468,8 @@ def estimate_file(
         }
         metrics: dict[str, dict[str, float]] | None = None
         notes: list[str] = []
-        if refs:
-            metrics, notes = _metrics(
-                np.concatenate(times),
-                np.concatenate(refs),
-                {k: np.concatenate(v) for k, v in knees.items()},
-                stream.dt_s,
-            )
+        if running is not None:
+            metrics, notes = _metrics(running)
         figure = fig.arrays()
         figure["gap_start_s"] = np.asarray([a for a, _ in gap_spans])
         figure["gap_end_s"] = np.asarray([b for _, b in gap_spans])
@@ -416,25 +486,22 @@ def estimate_file(
         return result()
 
 
-def _metrics(
-    time_us: NDArray[np.int64],
-    ref: NDArray[np.float64],
-    knees: dict[str, NDArray[np.float64]],
-    dt_s: float,
-) -> tuple[dict[str, dict[str, float]], list[str]]:
-    """Compute each estimator's metrics on the recording's grid, and what their windows miss."""
-    from orthosis.metrics import METRIC_NAMES, coverage_notes, knee_metrics
+def _metrics(running: Any) -> tuple[dict[str, dict[str, float]], list[str]]:
+    """Each estimator's metrics on the recording's grid, and what their windows miss.
+
+    ``running`` is the :class:`orthosis.metrics.RunningKneeMetrics` the blocks were given to.
+    """
+    from orthosis.metrics import METRIC_NAMES
 
     metrics = {}
     with warnings.catch_warnings(), np.errstate(all="ignore"):
         warnings.simplefilter("ignore", RuntimeWarning)
-        for key, knee in knees.items():
-            m = knee_metrics(time_us, ref, knee, dt_s=dt_s, partial=True).to_dict()
+        for key, m in running.result().items():
             metrics[key.upper()] = {
-                k: (float(v) if math.isfinite(v) else math.nan) for k, v in m.items()
+                k: (float(v) if math.isfinite(v) else math.nan) for k, v in m.to_dict().items()
             }
-    nan = [k for k in METRIC_NAMES if all(math.isnan(m[k]) for m in metrics.values())]
-    return metrics, coverage_notes(time_us, ref, nan)
+        nan = [k for k in METRIC_NAMES if all(math.isnan(m[k]) for m in metrics.values())]
+        return metrics, running.notes(nan)
 
 
 def _empty_window(path: Path, options: Any, stream: Any) -> str:
@@ -451,9 +518,8 @@ def _empty_window(path: Path, options: Any, stream: Any) -> str:
         if v is not None
     )
     try:  # the rows' times, read again without the window (only on this error's path)
-        whole = open_stream(
-            open_source(path), dataclasses.replace(options, start_s=None, end_s=None, check=False)
-        )
+        whole_options = dataclasses.replace(options, start_s=None, end_s=None, check=False)
+        whole = open_stream(bounded_gaps(open_source(path), whole_options), whole_options)
         last = 0
         for block in whole:
             last = int(block.index[-1])
