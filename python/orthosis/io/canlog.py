@@ -67,20 +67,24 @@ def _messages(path: Path) -> Iterator[Any]:
     size = path.stat().st_size
     if size == 0 and path.suffix.lower() == ".blf":
         raise LogError(f"{path}: not a readable CAN log: the file is empty")
-    try:
-        reader = can.LogReader(str(path))
-        declared = getattr(reader, "file_size", None)  # a BLF header's size of the whole file
-        if isinstance(declared, int) and declared > size:
-            raise LogError(
-                f"{path}: not a readable CAN log: truncated ({size} of the {declared} bytes its "
-                "header declares)"
-            )
-        yield from reader
-    except LogError:
-        raise
-    except Exception as exc:  # python-can's readers raise struct, zlib, value errors...
-        detail = str(exc) or type(exc).__name__
-        raise LogError(f"{path}: not a readable CAN log: {detail}") from None
+    readers = {".blf": (can.BLFReader, "rb"), ".asc": (can.ASCReader, "r")}
+    kind, mode = readers.get(path.suffix.lower(), (can.CanutilsLogReader, "r"))
+    # The file is ours to close: python-can's readers leave it open when its header is bad.
+    with path.open(mode) as fh:
+        try:
+            reader = kind(fh)
+            declared = getattr(reader, "file_size", None)  # a BLF header's size of the file
+            if isinstance(declared, int) and declared > size:
+                raise LogError(
+                    f"{path}: not a readable CAN log: truncated ({size} of the {declared} bytes "
+                    "its header declares)"
+                )
+            yield from reader
+        except LogError:
+            raise
+        except Exception as exc:  # python-can's readers raise struct, zlib, value errors...
+            detail = str(exc) or type(exc).__name__
+            raise LogError(f"{path}: not a readable CAN log: {detail}") from None
 
 
 def cycles_of_log(path: Path, dt_s: float) -> Iterator[list[tuple[int, bytes]]]:
