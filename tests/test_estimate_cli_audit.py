@@ -336,23 +336,79 @@ def _readme_session() -> list[tuple[str, str]]:
             session[-1] = (session[-1][0][:-1] + line.strip(), "")
         else:
             session[-1] = (session[-1][0], session[-1][1] + line)
-    while session and not session[-1][1]:  # examples on files of your own: not run
-        session.pop()
     return session
 
 
+def _readme_files(recorded: dict, where: Path) -> None:
+    """Write the recordings the README's commands read, from the simulator's (``noise``).
+
+    ``lab.csv``: a lab's export at 500 Hz with +-0.2 ms jitter, its own names for time and the
+    angles (in degrees), no reference; ``rec.csv``: the recording with 10 rows missing (lost
+    samples); ``walk.mot``: OpenSim's coordinates (degrees, its ankle and knee conventions).
+    ``bus.blf`` is the rig's, made by the README's own ``python -m hil run`` command.
+    """
+    rows = recorded["rows"]
+    rng = np.random.default_rng(5)
+    t = np.arange(1501) / 500.0
+    lab = {
+        "Time": t + np.concatenate(([0.0], rng.uniform(-2e-4, 2e-4, t.size - 1))),
+        "Ankle": np.degrees(np.interp(t, rows["time_s"], rows["ankle_angle_rad"])),
+        "Knee": np.degrees(np.interp(t, rows["time_s"], rows["knee_flexion_rad"])),
+    }
+    for name in orthosis.recording.SAMPLE_COLUMNS[2:]:
+        lab[name] = np.interp(t, rows["time_s"], rows[name])
+    write_csv(where / "lab.csv", lab)
+    keep = np.ones(rows.size, dtype=bool)
+    keep[1500:1510] = False
+    write_csv(where / "rec.csv", {k: rows[k][keep] for k in rows.dtype.names})
+    mot = {
+        "time": rows["time_s"],
+        "ankle_angle_r": 90.0 - np.degrees(rows["ankle_angle_rad"]),
+        "knee_angle_r": -np.degrees(rows["knee_flexion_rad"]),
+        **{k: rows[k] for k in orthosis.recording.SAMPLE_COLUMNS[2:]},
+    }
+    lines = ["walk", "version=1", f"nRows={rows.size}", f"nColumns={len(mot)}", "inDegrees=yes"]
+    lines += ["endheader", "\t".join(mot)]
+    lines += ["\t".join(repr(float(v[i])) for v in mot.values()) for i in range(rows.size)]
+    (where / "walk.mot").write_text("\n".join(lines) + "\n")
+
+
 def test_readme_estimate_commands_print_what_the_readme_shows(
-    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+    recorded: dict,
+    tmp_path: Path,
+    monkeypatch: pytest.MonkeyPatch,
+    capsys: pytest.CaptureFixture[str],
 ) -> None:
+    """Every command of the README's session runs on files the test makes; each prints what the
+    README shows under it (a summary on stderr when the estimates go to ``> FILE``)."""
+    from hil.__main__ import main as hil_main
+
     monkeypatch.chdir(tmp_path)
+    _readme_files(recorded, tmp_path)
     session = _readme_session()
-    assert any("estimate" in cmd and shown for cmd, shown in session)
+    estimates = [(cmd, shown) for cmd, shown in session if " estimate " in cmd]
+    assert len(estimates) >= 5 and all(shown for _, shown in estimates), session
     for cmd, shown in session:
-        argv = shlex.split(cmd)
-        assert argv[0] == ".venv/bin/orthosis", cmd
-        quiet = argv[-1] == ">/dev/null"
-        assert main(argv[1:-1] if quiet else argv[1:]) == 0, cmd
-        printed = capsys.readouterr().out
-        if not quiet:
+        argv = shlex.split(cmd.split("#", 1)[0])
+        redirect = argv[-2] if len(argv) > 2 and argv[-2] in (">", ">/dev/null") else None
+        target = None
+        if argv[-1] == ">/dev/null":
+            argv, target = argv[:-1], "/dev/null"
+        elif redirect == ">":
+            argv, target = argv[:-2], argv[-1]
+        if argv[:3] == [".venv/bin/python", "-m", "hil"]:
+            status = hil_main(argv[3:])
+        else:
+            assert argv[0] == ".venv/bin/orthosis", cmd
+            status = main(argv[1:])
+        assert status == 0, cmd
+        cap = capsys.readouterr()
+        if target not in (None, "/dev/null"):
+            Path(target).write_text(cap.out)
+        printed = cap.err if target not in (None, "/dev/null") else cap.out
+        if target == "/dev/null":
+            assert shown == "", cmd
+        else:
             assert printed == shown, cmd
     assert (tmp_path / "est.csv").exists() and (tmp_path / "est.png").exists()
+    assert (tmp_path / "est.sto").exists()

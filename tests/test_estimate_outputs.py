@@ -142,9 +142,9 @@ def _recording_with_reference(path: Path, rows: int) -> None:
 
 @pytest.mark.slow
 def test_estimate_memory_with_a_reference_column_is_bounded(tmp_path: Path) -> None:
-    """With reference_knee_nm, 1.2 M rows take far less than 6x the memory of 200,000."""
+    """With reference_knee_nm, 3.6 M rows take about the memory of 1.2 M (the blocks in flight)."""
     growth = {}
-    for rows in (200_000, 1_200_000):
+    for rows in (1_200_000, 3_600_000):
         path = tmp_path / f"ref-{rows}.csv"
         _recording_with_reference(path, rows)
         proc = subprocess.run(
@@ -158,8 +158,9 @@ def test_estimate_memory_with_a_reference_column_is_bounded(tmp_path: Path) -> N
         growth[rows] = peak - base
         path.unlink()
     print({k: f"{v / 1e6:.0f} MB" for k, v in growth.items()})
-    # Keeping the reference and the estimates whole grew by 136 B a row (+136 MB here).
-    assert growth[1_200_000] < growth[200_000] + 40e6, growth
+    # Keeping the reference and the estimates whole grew by 136 B a row (+330 MB here; measured
+    # 748 MB against 299 MB with the running metrics).
+    assert growth[3_600_000] < growth[1_200_000] + 100e6, growth
 
 
 def test_sto_rows_are_streamed_not_buffered(tmp_path: Path) -> None:

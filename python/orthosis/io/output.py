@@ -22,6 +22,8 @@ from orthosis.errors import ConfigError
 
 __all__ = ["AtomicOutput", "BlockWriter", "check_out", "format_block"]
 
+#: Rows of a ``.sto`` formatted at a time (its cells are Python strings: a few MB).
+_STO_CHUNK_ROWS = 8_192
 #: The dtypes :func:`orthosis._core.format_csv` writes itself (others go through polars).
 _NATIVE = (np.dtype(np.float64), np.dtype(np.int8), np.dtype(np.bool_))
 
@@ -220,8 +222,10 @@ class BlockWriter:
             where = os.path.dirname(os.path.abspath(name)) if isinstance(name, str) else None
             self._sto_rows = tempfile.TemporaryFile(dir=where)
             self._sto_names = list(columns)
-        self._sto_rows.write(sto_rows(columns))
-        self._sto_count += len(next(iter(columns.values()))) if columns else 0
+        n = len(next(iter(columns.values()))) if columns else 0
+        for a in range(0, n, _STO_CHUNK_ROWS):  # formatted a slice at a time (Python strings)
+            self._sto_rows.write(sto_rows({k: v[a : a + _STO_CHUNK_ROWS] for k, v in columns.items()}))
+        self._sto_count += n
 
     def close(self) -> None:
         """Finish the file (the ``.sto`` header, then its rows)."""
