@@ -379,8 +379,10 @@ def test_readme_estimate_commands_print_what_the_readme_shows(
     monkeypatch: pytest.MonkeyPatch,
     capsys: pytest.CaptureFixture[str],
 ) -> None:
-    """Every command of the README's session runs on files the test makes; each prints what the
-    README shows under it (a summary on stderr when the estimates go to ``> FILE``)."""
+    """Run every command of the README's session on files the test makes: each prints what is shown.
+
+    When the estimates go to ``> FILE``, what is shown is the summary, on stderr.
+    """
     from hil.__main__ import main as hil_main
 
     monkeypatch.chdir(tmp_path)

@@ -1,5 +1,4 @@
-"""``orthosis estimate``: bounded memory with a reference column and a ``.sto``, long gaps, ``--out``
-checked up front, and CAN logs that cannot be read or hold none of our frames.
+"""``orthosis estimate``: bounded memory, long gaps, ``--out`` up front, CAN logs and their losses.
 
 1. the metrics against ``reference_knee_nm`` keep running sums and the windows' samples only
    (equal to the whole-record metrics), and the ``.sto`` writer streams its rows;
@@ -44,7 +43,7 @@ def recording(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 @pytest.fixture(scope="module")
 def bus_logs(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
-    """The rig's logs: a clean run and one with dropped and corrupted frames (with its JSON)."""
+    """Return the rig's logs: a clean run, and one with frames dropped and corrupted."""
     from hil.__main__ import main as hil_main
 
     out = tmp_path_factory.mktemp("hil")
@@ -92,7 +91,8 @@ def test_running_metrics_equal_the_whole_record_metrics(
         ests["obs"][2000 : 2000 + lost] = np.nan
     running = RunningKneeMetrics(ests, 1.0 / rate)
     for a in range(0, t.size, block):
-        running.add(t[a : a + block], ref[a : a + block], {n: e[a : a + block] for n, e in ests.items()})
+        part = slice(a, a + block)
+        running.add(t[part], ref[part], {n: e[part] for n, e in ests.items()})
     got = running.result()
     nan = []
     for name, est in ests.items():

@@ -55,8 +55,10 @@ class CycleBlock:
 
 
 def _messages(path: Path) -> Iterator[Any]:
-    """Yield the log's messages; a log python-can cannot read (empty, truncated, another format)
-    is a one-line LogError."""
+    """Yield the log's messages.
+
+    A log python-can cannot read (empty, truncated, another format) is a one-line LogError.
+    """
     import can
 
     path = Path(path)

@@ -224,7 +224,8 @@ class BlockWriter:
             self._sto_names = list(columns)
         n = len(next(iter(columns.values()))) if columns else 0
         for a in range(0, n, _STO_CHUNK_ROWS):  # formatted a slice at a time (Python strings)
-            self._sto_rows.write(sto_rows({k: v[a : a + _STO_CHUNK_ROWS] for k, v in columns.items()}))
+            chunk = {k: v[a : a + _STO_CHUNK_ROWS] for k, v in columns.items()}
+            self._sto_rows.write(sto_rows(chunk))
         self._sto_count += n
 
     def close(self) -> None:
