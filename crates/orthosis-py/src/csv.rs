@@ -198,7 +198,8 @@ pub fn write_csv<'py>(
         }
         Ok(written)
     })
-    .map_err(|e| pyo3::exceptions::PyOSError::new_err(e.to_string()))
+    // (std's io::Error becomes its OSError subclass: BrokenPipeError for a closed pipe)
+    .map_err(PyErr::from)
 }
 
 /// Whether every line of a CSV file has `want` separators: the first newline-ended line (the

@@ -95,9 +95,12 @@ input columns (header row; --columns maps other names onto these):
   | shear_force_n                 N    or the total shear
   ankle_valid, knee_valid,        0/1  optional validity flags; an empty or NaN cell also marks
   insole_valid                         that input invalid on its row
-  other columns are ignored
   reference_knee_nm               N m  optional: the summary adds the metrics of `simulate`
-  a column filled in < 60 % of the rows is a slower stream, interpolated linearly in time
+  other columns are not used; a column of ours the chosen form does not use (shear_force_n
+  beside toe_normal_n), or one empty in every row, is an error
+  a column filled in < 60 % of the rows at a steady interval of >= 1.5 periods is a slower
+  stream, interpolated linearly in time; empty cells at random are invalid samples
+  separators: , ; or tab (from the header), decimal commas beside ; or tab
 output columns: time_s, {id,grf,obs}_{ankle,knee}_nm, obs_disturbance_{ankle,knee}_nm,
   {id,grf,obs}_valid, sample_lost   (torques in N m, M_K > 0 extends the knee)
 other inputs: OpenSim .mot/.sto (orthosis.io.opensim), C3D (orthosis.io.c3d), CAN logs

@@ -255,6 +255,7 @@ def bounded_gaps(source: Any, options: Any) -> Any:
 
     def checked() -> Iterator[Any]:
         last = math.nan
+        period = math.nan  # the first block's median interval
         for block in source.blocks:
             values = block.columns.get(theirs)
             if values is not None and len(values):
@@ -270,7 +271,11 @@ def bounded_gaps(source: Any, options: Any) -> Any:
                     first = math.isnan(last)
                     full = kept if first else np.concatenate(([last], kept))
                     d = np.diff(full)
-                    big = d > MAX_GAP_S
+                    if math.isnan(period) and d.size >= 2:
+                        period = float(np.median(d))
+                    # A gap is long against the file's own period too: times in another unit
+                    # (every interval "1000 s") are the stream's error to explain, not a gap.
+                    big = d > max(MAX_GAP_S, 10.0 * period if math.isfinite(period) else 0.0)
                     if big.any():
                         i = int(np.argmax(big))
                         after = rows[i + 1] if first else rows[i]
