@@ -6,6 +6,7 @@ Only things that several test files need live here; each test derives what it ch
 from __future__ import annotations
 
 import math
+import pathlib
 from collections.abc import Callable
 
 import numpy as np
@@ -22,9 +23,7 @@ RISE_TIME_S = 1.5
 Path = Callable[[float], tuple[np.ndarray, np.ndarray, np.ndarray]]
 
 
-def quintic_path(
-    q_start: np.ndarray, q_end: np.ndarray, duration_s: float
-) -> Path:
+def quintic_path(q_start: np.ndarray, q_end: np.ndarray, duration_s: float) -> Path:
     """Minimum-jerk (quintic) path between two poses with its exact derivatives.
 
     Parameters
@@ -116,3 +115,67 @@ def random_body() -> Callable[[np.random.Generator], orthosis.BodyParams]:
 def make_path() -> Callable[[np.ndarray, np.ndarray, float], Path]:
     """Return the factory of quintic paths (``quintic_path``)."""
     return quintic_path
+
+
+_PEAK = r"""
+import sys
+from orthosis.cli import main
+def hwm():
+    line = next(ln for ln in open("/proc/self/status") if ln.startswith("VmHWM:"))
+    return int(line.split()[1]) * 1024
+base = hwm()
+assert main(["estimate", sys.argv[1], "--out", sys.argv[2]]) == 0
+print(base, hwm())
+"""
+
+
+def _estimate_memory_growth(
+    tmp_path: pathlib.Path,
+    make_file: Callable[[pathlib.Path, int], None],
+    rows: tuple[int, ...],
+) -> dict[int, int]:
+    """Peak memory of ``orthosis estimate`` beyond its imports, in a fresh process per file.
+
+    For each count, ``make_file(path, count)`` writes the recording; returns count -> bytes
+    (VmHWM after the run less VmHWM after the imports).
+    """
+    import subprocess
+    import sys
+
+    growth = {}
+    for n in rows:
+        path = tmp_path / f"rec-{n}.csv"
+        make_file(path, n)
+        proc = subprocess.run(
+            [sys.executable, "-c", _PEAK, str(path), str(tmp_path / "est.csv")],
+            capture_output=True,
+            text=True,
+            check=True,
+            timeout=600,
+        )
+        base, peak = (int(x) for x in proc.stdout.split()[-2:])
+        growth[n] = peak - base
+        path.unlink()
+    print({k: f"{v / 1e6:.0f} MB" for k, v in growth.items()})
+    return growth
+
+
+@pytest.fixture(scope="session")
+def estimate_memory_growth() -> Callable[..., dict[int, int]]:
+    """Return the peak-memory probe of ``orthosis estimate`` (``_estimate_memory_growth``)."""
+    return _estimate_memory_growth
+
+
+@pytest.fixture(scope="session")
+def noise_record(tmp_path_factory: pytest.TempPathFactory) -> pathlib.Path:
+    """Return the folder of ``orthosis simulate --scenario noise --record --no-figures``.
+
+    It holds ``noise-sensors.csv`` (the recording, with ``reference_knee_nm``) and
+    ``metrics.json``; tests copy what they change.
+    """
+    from orthosis.cli import main
+
+    out = tmp_path_factory.mktemp("noise-record")
+    argv = ["simulate", "--scenario", "noise", "--record", "--no-figures", "--out", str(out)]
+    assert main(argv) == 0
+    return out

@@ -14,6 +14,7 @@ from __future__ import annotations
 import json
 import re
 import shlex
+import shutil
 from pathlib import Path
 
 import numpy as np
@@ -28,13 +29,11 @@ README = Path(__file__).resolve().parents[1] / "README.md"
 
 
 @pytest.fixture(scope="module")
-def recorded(tmp_path_factory: pytest.TempPathFactory) -> dict:
+def recorded(tmp_path_factory: pytest.TempPathFactory, noise_record: Path) -> dict:
     """``simulate --scenario noise --record``: its sensor file and the metrics simulate printed."""
     out = tmp_path_factory.mktemp("sim")
-    assert (
-        main(["simulate", "--scenario", "noise", "--record", "--no-figures", "--out", str(out)])
-        == 0
-    )
+    for name in ("noise-sensors.csv", "metrics.json"):
+        shutil.copy(noise_record / name, out / name)
     path = out / "noise-sensors.csv"
     rows = np.genfromtxt(path, delimiter=",", names=True)
     metrics = json.loads((out / "metrics.json").read_text())["scenarios"]["noise"]["estimators"]

@@ -14,10 +14,9 @@ from __future__ import annotations
 import io
 import json
 import shutil
-import subprocess
-import sys
 import tracemalloc
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -108,18 +107,6 @@ def test_running_metrics_equal_the_whole_record_metrics(
 
 
 # The peak resident memory of the estimate, beyond the imports (VmHWM, as test_estimate_speed's).
-_PEAK = r"""
-import sys
-from orthosis.cli import main
-def hwm():
-    line = next(ln for ln in open("/proc/self/status") if ln.startswith("VmHWM:"))
-    return int(line.split()[1]) * 1024
-base = hwm()
-assert main(["estimate", sys.argv[1], "--out", sys.argv[2]]) == 0
-print(base, hwm())
-"""
-
-
 def _recording_with_reference(path: Path, rows: int) -> None:
     """``rows`` rows at 1 kHz of a seated leg that moves a little, with a reference column."""
     rng = np.random.default_rng(1)
@@ -141,23 +128,11 @@ def _recording_with_reference(path: Path, rows: int) -> None:
 
 
 @pytest.mark.slow
-def test_estimate_memory_with_a_reference_column_is_bounded(tmp_path: Path) -> None:
+def test_estimate_memory_with_a_reference_column_is_bounded(
+    tmp_path: Path, estimate_memory_growth: Any
+) -> None:
     """With reference_knee_nm, 3.6 M rows take about the memory of 1.2 M (the blocks in flight)."""
-    growth = {}
-    for rows in (1_200_000, 3_600_000):
-        path = tmp_path / f"ref-{rows}.csv"
-        _recording_with_reference(path, rows)
-        proc = subprocess.run(
-            [sys.executable, "-c", _PEAK, str(path), str(tmp_path / "est.csv")],
-            capture_output=True,
-            text=True,
-            check=True,
-            timeout=600,
-        )
-        base, peak = (int(x) for x in proc.stdout.split()[-2:])
-        growth[rows] = peak - base
-        path.unlink()
-    print({k: f"{v / 1e6:.0f} MB" for k, v in growth.items()})
+    growth = estimate_memory_growth(tmp_path, _recording_with_reference, (1_200_000, 3_600_000))
     # Keeping the reference and the estimates whole grew by 136 B a row (+330 MB here; measured
     # 748 MB against 299 MB with the running metrics).
     assert growth[3_600_000] < growth[1_200_000] + 100e6, growth

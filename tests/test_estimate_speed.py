@@ -3,10 +3,9 @@
 from __future__ import annotations
 
 import io
-import subprocess
-import sys
 import time
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import polars as pl
@@ -107,35 +106,9 @@ def test_estimate_speed(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> N
 
 # The peak resident memory of this process image: VmHWM (ru_maxrss would also count the RSS that
 # the forking parent, pytest, had).
-_PEAK = r"""
-import sys
-from orthosis.cli import main
-def hwm():
-    line = next(ln for ln in open("/proc/self/status") if ln.startswith("VmHWM:"))
-    return int(line.split()[1]) * 1024
-base = hwm()
-assert main(["estimate", sys.argv[1], "--out", sys.argv[2]]) == 0
-print(base, hwm())
-"""
-
-
 @pytest.mark.slow
-def test_estimate_memory_is_bounded(tmp_path: Path) -> None:
+def test_estimate_memory_is_bounded(tmp_path: Path, estimate_memory_growth: Any) -> None:
     """The peak memory for 1.2 M rows is far below 6x that for 200,000 (each beyond the imports)."""
-    growth = {}
-    for rows in (200_000, 1_200_000):
-        path = tmp_path / f"rec-{rows}.csv"
-        _recording(path, rows)
-        proc = subprocess.run(
-            [sys.executable, "-c", _PEAK, str(path), str(tmp_path / "est.csv")],
-            capture_output=True,
-            text=True,
-            check=True,
-            timeout=600,
-        )
-        base, peak = (int(x) for x in proc.stdout.split()[-2:])
-        growth[rows] = peak - base
-        path.unlink()
+    growth = estimate_memory_growth(tmp_path, _recording, (200_000, 1_200_000))
     # Proportional growth would be 6x; the blocks in flight (a few, of 131,072 rows) bound it.
-    print({k: f"{v / 1e6:.0f} MB" for k, v in growth.items()})
     assert growth[1_200_000] < 2.0 * growth[200_000] + 50e6, growth

@@ -12,6 +12,7 @@
 from __future__ import annotations
 
 import json
+import shutil
 from pathlib import Path
 
 import numpy as np
@@ -26,13 +27,11 @@ INPUTS = ("time_s", *orthosis.recording.SAMPLE_COLUMNS)
 
 
 @pytest.fixture(scope="module")
-def recorded(tmp_path_factory: pytest.TempPathFactory) -> dict:
+def recorded(tmp_path_factory: pytest.TempPathFactory, noise_record: Path) -> dict:
     """``simulate --scenario noise --record``: its sensor file, columns and plain estimate."""
     out = tmp_path_factory.mktemp("sim")
-    assert (
-        main(["simulate", "--scenario", "noise", "--record", "--no-figures", "--out", str(out)])
-        == 0
-    )
+    for name in ("noise-sensors.csv", "metrics.json"):
+        shutil.copy(noise_record / name, out / name)
     path = out / "noise-sensors.csv"
     rows = np.genfromtxt(path, delimiter=",", names=True)
     cols = {n: np.asarray(rows[n], dtype=np.float64) for n in (*INPUTS, "reference_knee_nm")}
