@@ -546,3 +546,21 @@ def test_held_forces_make_obs_invalid_until_it_recovers(motion: dict) -> None:
                 assert not ok[start + 5 : start + length].any()
             worst = max(worst, float(np.abs(e["obs"][:, 1] - ref)[ok].max()))
     assert worst < 5.5, worst
+
+
+def test_a_long_loss_restarts_the_observer_when_the_forces_come_back_later(motion: dict) -> None:
+    """The angles lost for 300 samples mid-rise, the insole for the last 53 and 3 more.
+
+    OBS stays invalid until both are back and then restarts there, as a fresh estimator would on
+    the samples from there on (before, the angles' long loss was forgotten when they came back
+    without the forces, and the drifted observer only waited out the short hold's recovery).
+    """
+    s = motion["samples"]
+    v = np.ones((s.shape[0], 3), dtype=bool)
+    v[1000:1300, :2] = False
+    v[1250:1303, 2] = False
+    e = orthosis.Estimator().run(s, v)
+    fresh = orthosis.Estimator().run(s[1303:])
+    assert not e["valid"][1300:1303, 2].any()
+    np.testing.assert_array_equal(e["obs"][1303:], fresh["obs"])
+    np.testing.assert_array_equal(e["valid"][1303:, 2], fresh["valid"][:, 2])

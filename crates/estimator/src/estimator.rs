@@ -672,11 +672,11 @@ impl Estimator {
                 self.obs_recover = self.obs_recover.max(held_recovery_samples(held));
             }
         }
-        let observer_restart = self.started
-            && both
-            && insole_ok
-            && ((back_after_long_loss && self.predict_run > OBS_RECOVER_MAX_SAMPLES)
-                || self.obs_input_stale);
+        if back_after_long_loss && self.predict_run > OBS_RECOVER_MAX_SAMPLES {
+            self.obs_input_stale = true; // (the forces may come back later than the angles)
+        }
+        // The observer restarts once angles and forces are both back; invalid until then.
+        let observer_restart = self.started && both && insole_ok && self.obs_input_stale;
         if observer_restart {
             self.obs_input_stale = false;
         }
