@@ -329,7 +329,7 @@ def coverage_notes(
         their window is there, the note says they are undefined on it (a constant reference has
         no lag).
     dt_us : float, optional
-        The median sample interval of the whole record (by default that of ``time_us``; give it
+        The sample interval of the whole record (by default the median of ``time_us``; give it
         when ``time_us`` is only the part of a record around the windows, as
         :class:`RunningKneeMetrics` keeps).
 
@@ -388,8 +388,8 @@ class RunningKneeMetrics:
 
     Memory does not grow with the record: the RMS and peak errors are over the whole record,
     kept as running sums; the windowed metrics (seated, standing, lag) read only the samples
-    within :func:`kept_span_us` of the windows, which are kept; the median sample interval
-    (for the notes) is kept as a count of each interval. :meth:`result` equals
+    within :func:`kept_span_us` of the windows, which are kept; the notes' sample interval is the
+    grid's period (every sample has a row, a lost one NaN). :meth:`result` equals
     ``knee_metrics(..., partial=True)`` and ``coverage_notes`` over the whole record (to the
     rounding of the running sum of squares).
 
@@ -408,8 +408,6 @@ class RunningKneeMetrics:
         self._sq = dict.fromkeys(self.names, 0.0)
         self._n = dict.fromkeys(self.names, 0)
         self._peak = dict.fromkeys(self.names, -math.inf)
-        self._intervals: dict[int, int] = {}
-        self._last_t: int | None = None
         self._t: list[NDArray[np.int64]] = []
         self._ref: list[NDArray[np.float64]] = []
         self._est: dict[str, list[NDArray[np.float64]]] = {k: [] for k in self.names}
@@ -435,11 +433,6 @@ class RunningKneeMetrics:
         if t.size == 0:
             return
         ref = np.asarray(reference_nm, dtype=np.float64)
-        full = t if self._last_t is None else np.concatenate(([self._last_t], t))
-        values, counts = np.unique(np.diff(full), return_counts=True)
-        for v, c in zip(values.tolist(), counts.tolist(), strict=True):
-            self._intervals[v] = self._intervals.get(v, 0) + c
-        self._last_t = int(t[-1])
         with np.errstate(invalid="ignore"):
             for key in self.names:
                 err = np.asarray(estimates_nm[key], dtype=np.float64) - ref
@@ -454,16 +447,6 @@ class RunningKneeMetrics:
             self._ref.append(ref[inside])
             for key in self.names:
                 self._est[key].append(np.asarray(estimates_nm[key], dtype=np.float64)[inside])
-
-    def _median_interval(self) -> float:
-        total = sum(self._intervals.values())
-        if total == 0:
-            return 0.0
-        order = sorted(self._intervals.items())
-        cum = np.cumsum([c for _, c in order])
-        lo = order[int(np.searchsorted(cum, (total - 1) // 2, side="right"))][0]
-        hi = order[int(np.searchsorted(cum, total // 2, side="right"))][0]
-        return (lo + hi) / 2.0
 
     def _kept(self) -> tuple[NDArray[np.int64], NDArray[np.float64]]:
         t = np.concatenate(self._t) if self._t else np.zeros(0, dtype=np.int64)
@@ -490,7 +473,7 @@ class RunningKneeMetrics:
     def notes(self, unavailable: Iterable[str] = ()) -> list[str]:
         """Return :func:`coverage_notes` of the whole record."""
         t, ref = self._kept()
-        return coverage_notes(t, ref, unavailable, dt_us=self._median_interval())
+        return coverage_notes(t, ref, unavailable, dt_us=1e6 * self.dt_s)
 
 
 def percentiles(values: ArrayLike) -> dict[str, float]:

@@ -126,13 +126,7 @@ pub fn leg_weight_n(body: &BodyParams, foot: &FootParams) -> f64 {
 /// The largest plausible |force| (N) of an insole cell: [`FORCE_LIMIT_MIN_N`] or
 /// [`FORCE_LIMIT_LEG_WEIGHTS`] leg weights, whichever is larger (the minimum without a weight).
 pub fn force_limit_n(leg_weight_n: Option<f64>) -> f64 {
-    let w = leg_weight_n.unwrap_or(0.0);
-    let k = FORCE_LIMIT_LEG_WEIGHTS * w;
-    if k > FORCE_LIMIT_MIN_N {
-        k
-    } else {
-        FORCE_LIMIT_MIN_N
-    }
+    (FORCE_LIMIT_LEG_WEIGHTS * leg_weight_n.unwrap_or(0.0)).max(FORCE_LIMIT_MIN_N)
 }
 
 /// An input of a sample, in the order of the binding's `(N, 6)` rows.
@@ -264,9 +258,16 @@ pub fn check_sample(
     Ok(())
 }
 
+/// The largest plausible change (rad) of a joint angle moving at up to `speed_rad_s` for
+/// `gap_s` seconds, plus [`JUMP_MARGIN_RAD`] for the sensors' noise and quantization: the node's
+/// angle-change check uses it with its own speed (`SupervisorConfig::max_joint_speed_rad_s`).
+pub fn angle_change_bound_rad(speed_rad_s: f64, gap_s: f64) -> f64 {
+    speed_rad_s * gap_s + JUMP_MARGIN_RAD
+}
+
 /// The continuity bound (rad) after `gap_us` microseconds.
 pub fn jump_bound_rad(gap_us: u64) -> f64 {
-    MAX_JOINT_SPEED_RAD_S * (gap_us as f64 * 1e-6) + JUMP_MARGIN_RAD
+    angle_change_bound_rad(MAX_JOINT_SPEED_RAD_S, gap_us as f64 * 1e-6)
 }
 
 /// A jump that the following samples continue: not one continuous recording.

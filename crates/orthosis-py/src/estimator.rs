@@ -234,6 +234,99 @@ fn median(x: &mut [f64]) -> f64 {
     x[mid]
 }
 
+/// Why `run()` refuses a batch (its rows), found without the GIL; [`refusal_error`] words it.
+enum Refusal {
+    /// A valid input outside its physical range.
+    Range { row: usize, e: OutOfRange },
+    /// An angle jump the following rows continue: where it began (`None`: before this batch),
+    /// and whether that is the batch's first checked row.
+    Jump {
+        row: Option<usize>,
+        first: bool,
+        d: Discontinuity,
+    },
+    /// A quiet stance or seat whose insole load is not the leg's share of the body weight.
+    Quiet(QuietLoad),
+}
+
+/// `run()`'s checks of rows `0..n` (`row_at`, at times `time_at`) from the angles' continuity
+/// `start`: the physical ranges, the continuity and the quiet-load windows from row 0.
+fn check_batch(
+    n: usize,
+    row_at: impl Fn(usize) -> ([f64; 6], [bool; 3]),
+    time_at: impl Fn(usize) -> u64,
+    start: Continuity,
+    dt: f64,
+    weight: f64,
+    limit: f64,
+) -> Result<(), Refusal> {
+    let mut continuity = start;
+    let mut quiet = QuietWindows::new(dt, weight);
+    let mut first_checked: Option<usize> = None;
+    let mut jump_row: Option<usize> = None;
+    for i in 0..n {
+        let (row, ok) = row_at(i);
+        ranges::check_sample(&row, ok, limit).map_err(|e| Refusal::Range { row: i, e })?;
+        if (ok[0] || ok[1]) && first_checked.is_none() {
+            first_checked = Some(i);
+        }
+        let was_jumping = continuity.jumping();
+        match continuity.check(time_at(i), [row[0], row[1]], [ok[0], ok[1]]) {
+            Ok(false) if !was_jumping => jump_row = Some(i),
+            Ok(_) => {}
+            Err(d) => {
+                return Err(Refusal::Jump {
+                    row: jump_row,
+                    first: jump_row.is_some() && jump_row == first_checked,
+                    d,
+                })
+            }
+        }
+        if let Some(q) = quiet.push(&row, ok) {
+            return Err(Refusal::Quiet(q));
+        }
+    }
+    Ok(())
+}
+
+/// The `PlausibilityError` of a refusal, with the row it names as `.row` (and a jump as
+/// `.detail`); `continued`: the batch follows earlier samples.
+fn refusal_error(py: Python<'_>, r: &Refusal, continued: bool, limit: f64, weight: f64) -> PyErr {
+    match r {
+        Refusal::Range { row, e } => {
+            let msg = range_message(&format!("run(): row {row}"), e, limit);
+            at_row(py, PlausibilityError::new_err(msg), *row, None)
+        }
+        Refusal::Jump { row, first, d } => {
+            let detail = jump_text(d);
+            let msg = match row {
+                Some(r) if continued && *first => format!(
+                    "run(): row {r} does not continue the previous samples: {detail}: call \
+                     reset() between recordings"
+                ),
+                Some(r) => format!(
+                    "run(): row {r}: {detail}: not one continuous recording (a faulty sensor: \
+                     flag its rows invalid; recordings joined: run each after reset())"
+                ),
+                None => format!(
+                    "run(): the previous call's samples do not continue: {detail}: call \
+                     reset() between recordings"
+                ),
+            };
+            let err = PlausibilityError::new_err(msg);
+            match row {
+                Some(r) => at_row(py, err, *r, Some(&detail)),
+                None => err,
+            }
+        }
+        Refusal::Quiet(q) => {
+            let rows = format!("run(): rows {}-{}", q.first, q.last);
+            let err = PlausibilityError::new_err(quiet_message(&rows, q, weight));
+            at_row(py, err, q.first, None)
+        }
+    }
+}
+
 impl PyEstimator {
     /// The leg's share of the body weight (N) of the configuration's body and foot.
     fn leg_weight_n(&self) -> f64 {
@@ -259,12 +352,8 @@ impl PyEstimator {
                 t[i]
             )));
         }
-        let mut intervals: Vec<f64> = self.last_time_s.iter().chain(t.iter()).copied().collect();
-        let prev = intervals.clone();
-        for (d, w) in intervals.iter_mut().zip(prev.windows(2)) {
-            *d = w[1] - w[0];
-        }
-        intervals.truncate(prev.len().saturating_sub(1));
+        let times: Vec<f64> = self.last_time_s.iter().chain(t.iter()).copied().collect();
+        let intervals: Vec<f64> = times.windows(2).map(|w| w[1] - w[0]).collect();
         if intervals.is_empty() {
             return Ok(());
         }
@@ -485,16 +574,18 @@ impl PyEstimator {
         let mut ok = given;
         self.inner.check_time(time_us).map_err(py_err)?;
         let limit = ranges::force_limit_n(Some(self.leg_weight_n()));
-        let at = format!("step(time_us={time_us})");
+        // (worded only for an error: no string on the step's normal path)
+        let at = || format!("step(time_us={time_us})");
         ranges::check_sample(&row, ok, limit)
-            .map_err(|e| PlausibilityError::new_err(range_message(&at, &e, limit)))?;
+            .map_err(|e| PlausibilityError::new_err(range_message(&at(), &e, limit)))?;
         let mut continuity = self.continuity;
         let continues = continuity
             .check(time_us, [ankle_angle, knee_flexion], [ok[0], ok[1]])
             .map_err(|d| {
                 PlausibilityError::new_err(format!(
-                    "{at}: does not continue the previous samples: {}: call reset() between \
+                    "{}: does not continue the previous samples: {}: call reset() between \
                      recordings (or step a faulty reading with its valid flag False)",
+                    at(),
                     jump_text(&d)
                 ))
             })?;
@@ -505,7 +596,7 @@ impl PyEstimator {
         // The quiet-load windows run over consecutive steps (the flags as given, as in run()).
         let mut quiet = self.quiet;
         if let Some(q) = quiet.push(&row, given) {
-            let samples = format!("{at}: the {} samples up to it", q.last - q.first + 1);
+            let samples = format!("{}: the {} samples up to it", at(), q.last - q.first + 1);
             let msg = quiet_message(&samples, &q, self.leg_weight_n());
             return Err(PlausibilityError::new_err(msg));
         }
@@ -639,60 +730,11 @@ impl PyEstimator {
             )));
         }
         let row_at = |i: usize| crate::ranges::row_of(&x, v.as_ref(), i);
-        // The checks first, on a copy of the continuity: a refused batch steps nothing.
         let weight = self.leg_weight_n();
         let limit = ranges::force_limit_n(Some(weight));
-        let mut continuity = self.continuity;
-        let continued = !continuity.is_empty();
-        let mut quiet = QuietWindows::new(self.cfg.dt, weight);
-        let mut first_checked: Option<usize> = None;
-        let mut jump_row: Option<usize> = None;
-        for i in 0..n {
-            let (row, ok) = row_at(i);
-            let t = grid_time(origin, k0 + i as u64, dt_us);
-            ranges::check_sample(&row, ok, limit).map_err(|e| {
-                let msg = range_message(&format!("run(): row {i}"), &e, limit);
-                at_row(py, PlausibilityError::new_err(msg), i, None)
-            })?;
-            if (ok[0] || ok[1]) && first_checked.is_none() {
-                first_checked = Some(i);
-            }
-            let was_jumping = continuity.jumping();
-            match continuity.check(t, [row[0], row[1]], [ok[0], ok[1]]) {
-                Ok(false) if !was_jumping => jump_row = Some(i),
-                Ok(_) => {}
-                Err(d) => {
-                    let detail = jump_text(&d);
-                    let msg = match jump_row {
-                        Some(r) if continued && Some(r) == first_checked => format!(
-                            "run(): row {r} does not continue the previous samples: {}: call \
-                             reset() between recordings",
-                            detail
-                        ),
-                        Some(r) => format!(
-                            "run(): row {r}: {}: not one continuous recording (a faulty sensor: \
-                             flag its rows invalid; recordings joined: run each after reset())",
-                            detail
-                        ),
-                        None => format!(
-                            "run(): the previous call's samples do not continue: {}: call \
-                             reset() between recordings",
-                            detail
-                        ),
-                    };
-                    let err = PlausibilityError::new_err(msg);
-                    return Err(match jump_row {
-                        Some(r) => at_row(py, err, r, Some(&detail)),
-                        None => err,
-                    });
-                }
-            }
-            if let Some(q) = quiet.push(&row, ok) {
-                let rows = format!("run(): rows {}-{}", q.first, q.last);
-                let err = PlausibilityError::new_err(quiet_message(&rows, &q, weight));
-                return Err(at_row(py, err, q.first, None));
-            }
-        }
+        let continued = !self.continuity.is_empty();
+        let start = self.continuity;
+        let dt = self.cfg.dt;
         let mut time = Array1::<i64>::zeros(n);
         let mut id = Array2::<f64>::zeros((n, 2));
         let mut grf = Array2::<f64>::zeros((n, 2));
@@ -707,9 +749,19 @@ impl PyEstimator {
         let mut svf = Array3::<f64>::zeros((m, 2, 3));
         let est = &mut self.inner;
         let cont = &mut self.continuity;
-        // The loop is pure Rust over borrowed views and owned outputs: other Python threads (the
-        // reader and writer of the neighbouring blocks) run meanwhile.
-        py.detach(|| {
+        // Pure Rust over borrowed views and owned outputs: other Python threads (the reader and
+        // writer of the neighbouring blocks) run meanwhile. The checks first, on a copy of the
+        // continuity: a refused batch steps nothing.
+        let checked = py.detach(|| -> Result<(), Refusal> {
+            check_batch(
+                n,
+                row_at,
+                |i| grid_time(origin, k0 + i as u64, dt_us),
+                start,
+                dt,
+                weight,
+                limit,
+            )?;
             for i in 0..n {
                 let (row, mut ok) = row_at(i);
                 let t = grid_time(origin, k0 + i as u64, dt_us);
@@ -746,7 +798,11 @@ impl PyEstimator {
                     }
                 }
             }
+            Ok(())
         });
+        if let Err(r) = checked {
+            return Err(refusal_error(py, &r, continued, limit, weight));
+        }
         // An empty batch returns empty arrays and leaves the state as it was.
         if n > 0 {
             self.grid = Some((origin, k0 + n as u64));

@@ -221,78 +221,6 @@ def check_cutoff(cutoff_hz: float, dt_s: float, path: object) -> None:
         )
 
 
-def bounded_gaps(source: Any, options: Any) -> Any:
-    """Return ``source`` whose rows are checked for a gap longer than :data:`MAX_GAP_S`.
-
-    The check reads the time column (after ``--columns``) of the rows inside ``--start/--end``
-    as the stream will, before the stream steps a gap's lost samples, and raises a
-    SampleTimeError naming the line after the gap, its length and the windows that split it.
-
-    Parameters
-    ----------
-    source : orthosis.io.sources.Source
-        The opened file.
-    options : orthosis.io.stream.StreamOptions
-        Its ``columns``, ``start_s`` and ``end_s``.
-
-    Returns
-    -------
-    orthosis.io.sources.Source
-        The same rows.
-    """
-    import dataclasses
-
-    from orthosis.errors import SampleTimeError
-    from orthosis.io.stream import _TIME_SCALES
-
-    rename = dict(options.columns)
-    ours = {rename.get(k, k): k for k in source.names}
-    column = next((n for n in _TIME_SCALES if n in ours), None)
-    if column is None:
-        return source
-    theirs, scale = ours[column], _TIME_SCALES[column]
-    start, end = options.start_s, options.end_s
-
-    def checked() -> Iterator[Any]:
-        last = math.nan
-        period = math.nan  # the first block's median interval
-        for block in source.blocks:
-            values = block.columns.get(theirs)
-            if values is not None and len(values):
-                t = values * scale
-                keep = np.isfinite(t)
-                if start is not None:
-                    keep &= t >= start
-                if end is not None:
-                    keep &= t <= end
-                rows = np.flatnonzero(keep)
-                if rows.size:
-                    kept = t[rows]
-                    first = math.isnan(last)
-                    full = kept if first else np.concatenate(([last], kept))
-                    d = np.diff(full)
-                    if math.isnan(period) and d.size >= 2:
-                        period = float(np.median(d))
-                    # A gap is long against the file's own period too: times in another unit
-                    # (every interval "1000 s") are the stream's error to explain, not a gap.
-                    big = d > max(MAX_GAP_S, 10.0 * period if math.isfinite(period) else 0.0)
-                    if big.any():
-                        i = int(np.argmax(big))
-                        after = rows[i + 1] if first else rows[i]
-                        t_before = float(full[i])
-                        raise SampleTimeError(
-                            f"{source.path}:{block.first_line + after}: {column} jumps by "
-                            f"{d[i]:.6g} s after the previous row, a gap longer than the "
-                            f"{MAX_GAP_S:g} s estimated as lost samples: two recordings; "
-                            f"estimate each on its own (--end {t_before:g}, --start "
-                            f"{t_before + d[i]:g})"
-                        )
-                    last = float(kept[-1])
-            yield block
-
-    return dataclasses.replace(source, blocks=checked())
-
-
 @dataclass
 class _Decimated:
     stride: int = 1
@@ -382,7 +310,7 @@ def estimate_file(
     from orthosis.io.stream import open_stream
     from orthosis.recording import estimate_columns
 
-    stream = open_stream(bounded_gaps(open_source(path), options), options)
+    stream = open_stream(open_source(path), options)
     config = config_for(stream.dt_s, stream.has_shear, cutoff_hz)
     check_cutoff(config.cutoff_hz, stream.dt_s, path)
     est = Estimator(config)
@@ -524,7 +452,7 @@ def _empty_window(path: Path, options: Any, stream: Any) -> str:
     )
     try:  # the rows' times, read again without the window (only on this error's path)
         whole_options = dataclasses.replace(options, start_s=None, end_s=None, check=False)
-        whole = open_stream(bounded_gaps(open_source(path), whole_options), whole_options)
+        whole = open_stream(open_source(path), whole_options)
         last = 0
         for block in whole:
             last = int(block.index[-1])

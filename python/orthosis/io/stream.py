@@ -26,7 +26,8 @@ The rate
     placed on the grid ``t0 + k dt`` by its interval to the previous row: an interval within
     +-45 % of a whole number ``n >= 1`` of periods is jitter (``n = 1``) or ``n - 1`` lost samples
     (stepped with every input invalid and flagged ``lost``); anything else is an error naming the
-    line (a non-increasing time, two rows in one period, jitter beyond 45 %). The 45 % is the
+    line (a non-increasing time, two rows in one period, jitter beyond 45 %, a gap longer than
+    ``orthosis.io.estimate.MAX_GAP_S``). The 45 % is the
     core's ``INPUT_RANGES["jitter_fraction"]``, the tolerance of ``Estimator.run(time_s=...)``
     too. The estimates carry the grid's times, which start at 0 or later: a negative time (a
     trigger-aligned export) is an error naming its line; ``--start 0`` estimates from the trigger
@@ -62,7 +63,7 @@ from numpy.typing import NDArray
 
 from orthosis import _core
 from orthosis.errors import ConfigError, SampleTimeError, ShapeError
-from orthosis.io.estimate import REFERENCE_COLUMN
+from orthosis.io.estimate import MAX_GAP_S, REFERENCE_COLUMN
 from orthosis.io.sources import Block, Source
 
 # The sample columns in the core's order and the validity flag that covers each: the recording
@@ -477,6 +478,15 @@ class RecordingStream:
         d = np.diff(full)
         line0 = block.first_line if not math.isnan(prev) else block.first_line + 1
         self._check_increasing(d, line0)
+        long = d > MAX_GAP_S
+        if long.any():
+            i = int(np.argmax(long))
+            raise SampleTimeError(
+                f"{self.path}:{line0 + i}: {self.time_column} jumps by {d[i]:.6g} s after the "
+                f"previous row, a gap longer than the {MAX_GAP_S:g} s estimated as lost samples: "
+                f"two recordings; estimate each on its own (--end {full[i]:g}, --start "
+                f"{full[i + 1]:g})"
+            )
         steps = np.rint(d / self.dt_s)
         resid = np.abs(d - steps * self.dt_s)
         bad = (steps < 1) | (resid > JITTER_FRACTION * self.dt_s)

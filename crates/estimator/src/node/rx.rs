@@ -2,7 +2,7 @@
 //! sample (by the SYNC counter it echoes), the drive's counter clock, and what the event frames of
 //! one cycle carried.
 
-use super::{Node, RxFrame, Verdict, ANGLE_CHECK_MARGIN_RAD};
+use super::{Node, RxFrame, Verdict};
 use crate::supervisor::InputCause;
 use crate::wire::{
     e2e_crc, AliveCounter, DecodeError, DriveFeedback, DriveState, E2eError, E2eState, EStop,
@@ -268,7 +268,8 @@ impl Node {
             return false;
         };
         let gap = s.abs_diff(n).max(1) as f64 * self.cfg.estimator.dt;
-        let max = self.cfg.supervisor.max_joint_speed_rad_s * gap + ANGLE_CHECK_MARGIN_RAD;
+        let max =
+            crate::ranges::angle_change_bound_rad(self.cfg.supervisor.max_joint_speed_rad_s, gap);
         let da = libm::fabs(e.ankle_angle_rad - q.x);
         let dk = libm::fabs(e.knee_flexion_rad - q.y);
         (!e.ankle_fault && da > max) || (!e.knee_fault && dk > max)
